@@ -620,6 +620,17 @@ impl Instance {
         World::new(&self.model.params, &structure).map_err(|e| e.to_string())
     }
 
+    /// Logs, at warning level, the warnings the world raised since the last call.
+    fn log_world_warnings(&mut self) {
+        let warnings = match self.model.world.as_mut() {
+            Some(world) => world.take_warnings(),
+            None => return,
+        };
+        for w in warnings {
+            self.log(Status::Warning, w);
+        }
+    }
+
     /// Builds the (provisional) world if there is none.
     fn ensure_world(&mut self) -> Result<&World, String> {
         if self.model.world.is_none() {
@@ -636,6 +647,7 @@ impl Instance {
                 ),
             );
             self.model.world = Some(world);
+            self.log_world_warnings();
         }
         Ok(self.model.world.as_ref().expect("just built"))
     }
@@ -1187,6 +1199,7 @@ impl Instance {
                     )))
                 }
             }
+            s.log_world_warnings();
             s.model.time_s = tc + h;
             s.model.input_derivatives = None;
             s.write_exports().map_err(|e| {

@@ -147,6 +147,10 @@ pub struct World {
     /// Scratch buffer of per-bond actions (not state).
     #[serde(skip)]
     actions: Vec<BondAction>,
+    /// Warnings for the user (structure checks at build, contact-range checks while
+    /// stepping), drained by [`World::take_warnings`]; not state.
+    #[serde(skip)]
+    warnings: Vec<String>,
 }
 
 /// Rayleigh time step pi r sqrt(rho/G) / (0.1631 nu + 0.8766) (s), SPEC.md section 4.
@@ -312,6 +316,7 @@ impl World {
             time_s: 0.0,
             steps: 0,
             actions: Vec::new(),
+            warnings: Vec::new(),
         };
         world.compute_forces(0.0);
         Ok(world)
@@ -906,6 +911,12 @@ impl World {
                 b.coefficients[k].strain_energy_j(&d)
             })
             .sum()
+    }
+
+    /// The warnings raised since the last call (structure checks when the world was built,
+    /// model-range checks while stepping), oldest first; the caller shows them to the user.
+    pub fn take_warnings(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.warnings)
     }
 
     /// Number of fragments: connected clusters of particles through intact bonds.
