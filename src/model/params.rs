@@ -242,6 +242,18 @@ impl Params {
     }
 }
 
+/// The structure generators take only the geometric parameters (the model depends on the
+/// structures, not the other way round).
+impl From<&Params> for crate::structure::StructureParams {
+    fn from(p: &Params) -> Self {
+        Self {
+            particle_radius_m: p.particle_radius_m,
+            doublet_gap_m: p.doublet_gap_m,
+            seed: p.seed,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

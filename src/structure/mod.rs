@@ -15,8 +15,6 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::model::Params;
-
 pub use cubic::{cubic_tetrahedral, diamond_block};
 pub use file::{parse_structure_csv, write_structure_csv};
 pub use spherical::spherical_random;
@@ -111,6 +109,18 @@ pub struct Structure {
     pub default_contact_radius_m: f64,
 }
 
+/// The parameters the structure generators need (a subset of the model's parameters, which
+/// convert into it), so that this module does not depend on the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StructureParams {
+    /// Primary particle radius r_p (m); also the radius of file rows without one.
+    pub particle_radius_m: f64,
+    /// Surface gap of the `doublet` structure (m).
+    pub doublet_gap_m: f64,
+    /// Seed of the random generators (spherical packing).
+    pub seed: u64,
+}
+
 /// Which structure to build.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub enum StructureKind {
@@ -148,8 +158,10 @@ impl StructureKind {
         }
     }
 
-    /// Builds the structure with the geometric parameters of `params`.
-    pub fn build(&self, params: &Params) -> Result<Structure, StructureError> {
+    /// Builds the structure with the geometric parameters of `params` (a
+    /// [`StructureParams`], or the model's `&Params`).
+    pub fn build(&self, params: impl Into<StructureParams>) -> Result<Structure, StructureError> {
+        let params: StructureParams = params.into();
         let s = match self {
             Self::Doublet => doublet(params.particle_radius_m, params.doublet_gap_m),
             Self::CubicTetrahedral => cubic_tetrahedral(params.particle_radius_m),
