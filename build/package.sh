@@ -5,7 +5,14 @@
 #   resources/  built-in structures as CSV + README.txt
 #   documentation/index.html
 # Needs: the Rust toolchain, libclang (bindgen of fmi-sys: apt-get install -y libclang-dev),
-# python3 and zip. Honours CARGO_TARGET_DIR. Prints the path of the .fmu at the end.
+# python3 and zip (build/setup.sh installs them). Honours CARGO_TARGET_DIR. Prints the path
+# of the .fmu at the end.
+#
+# The library is built without Cargo features (--no-default-features, no --features): the
+# FMU links only what the model and its FMI export need. A build with features (the harness,
+# `cargo test --all-features`) writes its own library to the same
+# target/release/libagglomerate_fmu.so, so the .so is copied into the stage right after the
+# build below, before any other cargo command.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -24,20 +31,20 @@ if [ "$(uname -m)" != x86_64 ]; then
     echo "package.sh: warning: building on $(uname -m); FMI 2.0 'linux64' means x86_64" >&2
 fi
 
-echo "== building the shared library (release)"
-cargo build --release --lib
-cargo build --release --bin write_model_description --bin write_resources
-
-echo "== checking modelDescription/modelDescription.xml against the variable table"
-"$TARGET/release/write_model_description" --check "$ROOT/modelDescription/modelDescription.xml"
-
 STAGE="$TARGET/fmu/stage"
 FMU="$TARGET/fmu/$MODEL.fmu"
 rm -rf "$STAGE"
 mkdir -p "$STAGE/binaries/linux64" "$STAGE/resources" "$STAGE/documentation"
 
-cp "$ROOT/modelDescription/modelDescription.xml" "$STAGE/modelDescription.xml"
+echo "== building the shared library (release, no features)"
+cargo build --release --no-default-features --lib
 cp "$TARGET/release/libagglomerate_fmu.so" "$STAGE/binaries/linux64/$MODEL.so"
+cargo build --release --no-default-features --bin write_model_description --bin write_resources
+
+echo "== checking modelDescription/modelDescription.xml against the variable table"
+"$TARGET/release/write_model_description" --check "$ROOT/modelDescription/modelDescription.xml"
+
+cp "$ROOT/modelDescription/modelDescription.xml" "$STAGE/modelDescription.xml"
 # The release profile keeps debug info for profiling; the FMU ships without it.
 if command -v strip >/dev/null 2>&1; then
     strip --strip-debug "$STAGE/binaries/linux64/$MODEL.so"

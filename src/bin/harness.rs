@@ -16,6 +16,8 @@
 // A binary's root file takes its modules from its own directory; these live in harness/.
 #[path = "harness/cli.rs"]
 mod cli;
+#[path = "harness/error.rs"]
+mod error;
 #[path = "harness/logger.rs"]
 mod logger;
 #[path = "harness/study.rs"]
@@ -24,9 +26,8 @@ mod study;
 mod variables;
 
 use std::ffi::CString;
-use std::fs::File;
 use std::io::{BufWriter, Write};
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::Instant;
 
@@ -35,7 +36,10 @@ use fmi::fmi2::instance::{CoSimulation, Common, InstanceCS};
 use fmi::fmi2::Fmi2Error;
 use fmi::traits::FmiImport;
 
+use tempfile::NamedTempFile;
+
 use cli::{Command, Options, STRUCTURE_PARAMETER, USAGE};
+use error::Error;
 use variables::{Value, VarType, Variable, VariableTable};
 
 /// The FMU's input (FMI.md interface contract).
@@ -45,6 +49,8 @@ const APPLIED_DISPLACEMENT: &str = "applied_displacement";
 const REACTION_FORCE: &str = "reaction_force";
 const PEAK_BOND_STRESS: &str = "peak_bond_stress";
 const INTACT_BONDS: &str = "intact_bonds";
+/// The FMU's folder parameter for the VTK series and the per-bond tables.
+const VTK_OUTPUT_DIR: &str = "vtk_output_dir";
 /// Rows of the summary table: u = 0, 10 %, ..., 100 % of the final displacement.
 const TABLE_ROWS: usize = 11;
 
@@ -57,7 +63,10 @@ fn main() -> ExitCode {
         }
         Ok(Command::Study { parts, out }) => return study::run(&parts, &out),
         Err(e) => {
-            eprintln!("harness: {e}\n\n{USAGE}");
+            eprintln!(
+                "{}",
+                Error::with_hint(e, "`harness --help` lists the options")
+            );
             return ExitCode::from(2);
         }
     };
@@ -65,7 +74,7 @@ fn main() -> ExitCode {
     match run(&opts) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("harness: error: {e}");
+            eprintln!("{e}");
             ExitCode::FAILURE
         }
     }
@@ -84,7 +93,10 @@ struct Point {
     intact_bonds: i32,
 }
 
-/// Reads all outputs at a communication point and writes them as one CSV row.
+/// Reads all outputs at a communication point and writes them as one CSV row, into a
+/// temporary file beside the CSV path that [`Recorder::finish`] renames to it: a failed run
+/// leaves the previous CSV as it was and no file of its own (the temporary file is deleted
+/// when the recorder is dropped unfinished).
 struct Recorder {
     /// For each CSV output column, in declaration order: (type, index within its type).
     columns: Vec<(VarType, usize)>,
@@ -94,7 +106,9 @@ struct Recorder {
     real_values: Vec<f64>,
     integer_values: Vec<i32>,
     boolean_values: Vec<i32>,
-    csv: BufWriter<File>,
+    csv: BufWriter<NamedTempFile>,
+    /// Where the CSV goes on success.
+    csv_path: PathBuf,
     // Indices (within their type) of the outputs the summary table shows.
     applied: usize,
     force: usize,
@@ -134,8 +148,8 @@ impl Recorder {
             std::fs::create_dir_all(dir)
                 .map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
         }
-        let file = File::create(csv_path)
-            .map_err(|e| format!("cannot create {}: {e}", csv_path.display()))?;
+        let file = temporary_beside(csv_path)
+            .map_err(|e| format!("cannot create a file beside {}: {e}", csv_path.display()))?;
         let mut csv = BufWriter::new(file);
         writeln!(csv, "{}", header.join(",")).map_err(|e| e.to_string())?;
 
@@ -149,6 +163,7 @@ impl Recorder {
             boolean_values: vec![0; booleans.len()],
             columns: rec_columns,
             csv,
+            csv_path: csv_path.to_owned(),
             applied,
             force,
             peak_stress,
@@ -190,16 +205,50 @@ impl Recorder {
         })
     }
 
-    fn finish(mut self) -> Result<(), String> {
-        self.csv
-            .flush()
-            .map_err(|e| format!("writing the CSV: {e}"))
+    /// Flushes the rows and renames the temporary file to the CSV path (replacing it).
+    fn finish(self) -> Result<(), String> {
+        let file = self
+            .csv
+            .into_inner()
+            .map_err(|e| format!("writing the CSV: {}", e.error()))?;
+        file.persist(&self.csv_path).map_err(|e| {
+            format!(
+                "cannot rename the finished CSV to {}: {}",
+                self.csv_path.display(),
+                e.error
+            )
+        })?;
+        Ok(())
     }
 
     /// Number of output columns (for the start-up line).
     fn output_count(&self) -> usize {
         self.columns.len()
     }
+}
+
+/// An empty temporary file in the folder of `path` (so that the final rename stays on one
+/// file system), named `.<file name>.<random>.tmp`, with the permissions a new file gets.
+fn temporary_beside(path: &Path) -> std::io::Result<NamedTempFile> {
+    let dir = path
+        .parent()
+        .filter(|d| !d.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path.file_name().map_or_else(
+        || "harness.csv".into(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let prefix = format!(".{name}.");
+    let mut builder = tempfile::Builder::new();
+    builder.prefix(&prefix).suffix(".tmp");
+    #[cfg(unix)]
+    {
+        use std::os::unix::fs::PermissionsExt;
+        // tempfile's default is 0600; a CSV is as readable as any file the user creates
+        // (the umask still applies).
+        builder.permissions(std::fs::Permissions::from_mode(0o666));
+    }
+    builder.tempfile_in(dir)
 }
 
 /// Sets one parameter by value reference, with the setter of its type.
@@ -237,13 +286,13 @@ fn communication_points(stop_s: f64, step_s: f64) -> Vec<f64> {
         .collect()
 }
 
-fn run(opts: &Options) -> Result<(), String> {
+fn run(opts: &Options) -> Result<(), Error> {
     let wall = Instant::now();
     let fmu = &opts.fmu;
     if !fmu.is_file() {
-        return Err(format!(
-            "{}: no such file (build it with `bash build/package.sh`)",
-            fmu.display()
+        return Err(Error::with_hint(
+            format!("{}: no such file", fmu.display()),
+            "build the FMU with `bash build/package.sh`",
         ));
     }
     let import: Fmi2Import =
@@ -263,6 +312,17 @@ fn run(opts: &Options) -> Result<(), String> {
     for (name, text) in &opts.sets {
         parameters.push(table.parse_parameter(name, text)?);
     }
+
+    // The folder the FMU writes its VTK series and bond tables to (relative to the current
+    // folder, as the FMU resolves it), printed at the end.
+    let vtk_dir = opts
+        .sets
+        .iter()
+        .rev()
+        .find(|(name, _)| name == VTK_OUTPUT_DIR)
+        .map(|(_, dir)| dir.trim())
+        .filter(|dir| !dir.is_empty())
+        .map(|dir| std::path::absolute(dir).unwrap_or_else(|_| PathBuf::from(dir)));
 
     let csv_path = opts.csv_path();
     let mut recorder = Recorder::new(&table, input, &csv_path)?;
@@ -341,6 +401,9 @@ fn run(opts: &Options) -> Result<(), String> {
     if !opts.quiet {
         print_table(&points, opts.final_displacement_m);
         println!("CSV: {}", csv_path.display());
+        if let Some(dir) = &vtk_dir {
+            println!("VTK: {}", dir.display());
+        }
         println!(
             "wall time: {:.2} s ({stepping_s:.2} s in {n_steps} communication steps)",
             wall.elapsed().as_secs_f64()

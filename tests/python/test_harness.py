@@ -1,5 +1,6 @@
 """The Rust harness (src/bin/harness.rs, importing the .fmu through the `fmi` crate) and fmpy
-give the same outputs for the same input schedule."""
+give the same outputs for the same input schedule; a failed harness run keeps the previous
+CSV, and its errors are one line with a hint."""
 
 import shutil
 import subprocess
@@ -24,15 +25,17 @@ def harness():
     """The release harness binary, brought up to date with cargo where cargo is available."""
     if shutil.which("cargo"):
         build = subprocess.run(
-            ["cargo", "build", "--release", "--quiet", "--bin", "harness"],
+            ["cargo", "build", "--release", "--quiet", "--features", "harness", "--bin", "harness"],
             cwd=REPO_ROOT,
             capture_output=True,
             text=True,
         )
         if build.returncode != 0:
-            pytest.fail(f"cargo build --release --bin harness failed:\n{build.stderr}")
+            pytest.fail(f"cargo build --release --features harness --bin harness failed:\n{build.stderr}")
     if not HARNESS_BIN.is_file():
-        pytest.fail(f"{HARNESS_BIN} is missing: run `cargo build --release --bin harness`")
+        pytest.fail(
+            f"{HARNESS_BIN} is missing: run `cargo build --release --features harness --bin harness`"
+        )
     return HARNESS_BIN
 
 
@@ -131,3 +134,103 @@ def test_harness_refuses_an_unknown_parameter(harness, fmu_path, tmp_path):
     run = run_harness(harness, fmu_path, "--set", "no_such_parameter=1", "--quiet")
     assert run.returncode != 0
     assert "no variable `no_such_parameter`" in run.stderr
+
+
+def files_in(folder):
+    return sorted(p.name for p in folder.iterdir())
+
+
+DOUBLET_RUN = ("--structure", "doublet", "--final-displacement", "2e-5", "--quiet")
+
+
+def test_a_failed_run_keeps_the_previous_csv_and_leaves_no_file(harness, fmu_path, tmp_path):
+    csv_path = tmp_path / "doublet.csv"
+    good = run_harness(harness, fmu_path, *DOUBLET_RUN, "--csv", str(csv_path))
+    assert good.returncode == 0, good.stderr
+    before = csv_path.read_bytes()
+    # A header and 11 rows (0 to 2e-5 m at 2 mm/s in 1 ms steps): a real result.
+    assert len(before.splitlines()) == 12
+
+    # Refused by the FMU in initialization (negative modulus): after the CSV was opened.
+    bad = run_harness(
+        harness,
+        fmu_path,
+        *DOUBLET_RUN,
+        *("--set", "bond_youngs_modulus=-5"),
+        *("--csv", str(csv_path)),
+    )
+    assert bad.returncode != 0
+    assert csv_path.read_bytes() == before
+    assert files_in(tmp_path) == ["doublet.csv"]
+
+    # A misspelled structure file: no CSV of that name, nothing else either.
+    other = tmp_path / "missing.csv"
+    bad = run_harness(harness, fmu_path, *DOUBLET_RUN, "--structure", "no_such_file.csv",
+                      "--csv", str(other))
+    assert bad.returncode != 0
+    assert files_in(tmp_path) == ["doublet.csv"]
+
+
+def test_a_good_run_replaces_the_csv(harness, fmu_path, tmp_path):
+    csv_path = tmp_path / "doublet.csv"
+    csv_path.write_text("old contents\n")
+    run = run_harness(harness, fmu_path, *DOUBLET_RUN, "--csv", str(csv_path))
+    assert run.returncode == 0, run.stderr
+    assert csv_path.read_text().startswith("time [s],platen_displacement [m],")
+    assert files_in(tmp_path) == ["doublet.csv"]
+
+
+def error_lines(run):
+    """stderr without the FMU's own log lines ("[FMU ...")."""
+    return [line for line in run.stderr.splitlines() if not line.startswith("[FMU")]
+
+
+def test_errors_are_one_line_and_a_hint(harness, fmu_path):
+    run = run_harness(harness, fmu_path, "--bogus")
+    assert run.returncode == 2
+    assert error_lines(run) == [
+        "harness: error: unknown argument `--bogus`",
+        "hint: `harness --help` lists the options",
+    ]
+    assert "Usage" not in run.stderr
+    run = run_harness(harness, fmu_path, "--speed", "0")
+    assert run.returncode == 2
+    lines = error_lines(run)
+    assert len(lines) == 2 and "--speed" in lines[0] and lines[1].startswith("hint: "), lines
+
+
+@pytest.mark.parametrize(
+    "typed, nearest",
+    [
+        # one letter missing, one swapped case, a prefix missing
+        ("bond_young_modulus", ["bond_youngs_modulus"]),
+        ("Particle_Radius", ["particle_radius"]),
+        ("youngs_modulus", ["bond_youngs_modulus", "particle_youngs_modulus"]),
+    ],
+)
+def test_an_unknown_set_name_gets_the_nearest_names(harness, fmu_path, typed, nearest):
+    run = run_harness(harness, fmu_path, "--set", f"{typed}=1", "--quiet")
+    assert run.returncode == 1
+    lines = error_lines(run)
+    assert lines[0] == f"harness: error: the FMU has no variable `{typed}`"
+    quoted = " or ".join(f"`{n}`" for n in nearest)
+    assert lines[1:] == [f"hint: did you mean {quoted}?"]
+
+
+def test_the_vtk_folder_is_printed(harness, fmu_path, tmp_path):
+    vtk = tmp_path / "vtk"
+    run = run_harness(
+        harness,
+        fmu_path,
+        *("--structure", "doublet", "--final-displacement", "2e-5"),
+        *("--csv", str(tmp_path / "doublet.csv")),
+        *("--set", f"vtk_output_dir={vtk}"),
+    )
+    assert run.returncode == 0, run.stderr
+    assert f"VTK: {vtk}" in run.stdout.splitlines()
+    assert (vtk / "agglomerate.pvd").is_file()
+    # Without the parameter there is no such line.
+    run = run_harness(harness, fmu_path, *("--structure", "doublet", "--final-displacement", "2e-5"),
+                      "--csv", str(tmp_path / "doublet.csv"))
+    assert run.returncode == 0, run.stderr
+    assert not [line for line in run.stdout.splitlines() if line.startswith("VTK")]

@@ -10,6 +10,11 @@ use std::collections::HashMap;
 
 use fmi::fmi2::schema::{Causality, Fmi2ModelDescription, ScalarVariableElement};
 
+use crate::error::Error;
+
+/// Most names a "did you mean" hint lists.
+const MAX_SUGGESTIONS: usize = 3;
+
 /// The FMI 2 base type of a variable (Enumerations are Integers at the API).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VarType {
@@ -125,14 +130,55 @@ impl VariableTable {
             .filter(|v| v.causality == Causality::Output)
     }
 
+    /// The parameters whose names are nearest to `name` (a misspelling): those that contain
+    /// it or are contained in it (3 letters or more), and those within a Levenshtein distance of a third of its
+    /// length (at least 1), ignoring case; nearest first, at most [`MAX_SUGGESTIONS`].
+    pub fn parameter_suggestions(&self, name: &str) -> Vec<&str> {
+        let query = name.to_lowercase();
+        let limit = (query.chars().count() / 3).max(1);
+        let mut near: Vec<(usize, &str)> = self
+            .vars
+            .iter()
+            .filter(|v| v.causality == Causality::Parameter)
+            .filter_map(|v| {
+                let candidate = v.name.to_lowercase();
+                let distance = strsim::levenshtein(&query, &candidate);
+                // Containment only for names of 3 or more letters (`E` is in most words).
+                let contains = (query.len() >= 3 && candidate.contains(&query))
+                    || (candidate.len() >= 3 && query.contains(&candidate));
+                (distance <= limit || contains).then_some((distance, v.name.as_str()))
+            })
+            .collect();
+        near.sort_unstable();
+        near.into_iter()
+            .take(MAX_SUGGESTIONS)
+            .map(|(_, n)| n)
+            .collect()
+    }
+
     /// Converts `text` to a value for parameter `name`, by the type the model description gives.
-    pub fn parse_parameter(&self, name: &str, text: &str) -> Result<(&Variable, Value), String> {
-        let v = self.get(name)?;
+    pub fn parse_parameter(&self, name: &str, text: &str) -> Result<(&Variable, Value), Error> {
+        let Ok(v) = self.get(name) else {
+            let near = self.parameter_suggestions(name);
+            let hint = if near.is_empty() {
+                "no parameter has a similar name; the parameter table is in README.md and \
+                 in the FMU's documentation/index.html"
+                    .to_owned()
+            } else {
+                let quoted: Vec<String> = near.iter().map(|n| format!("`{n}`")).collect();
+                format!("did you mean {}?", quoted.join(" or "))
+            };
+            return Err(Error::with_hint(
+                format!("the FMU has no variable `{name}`"),
+                hint,
+            ));
+        };
         if v.causality != Causality::Parameter {
             return Err(format!(
                 "`{name}` is not a parameter (causality {}); only parameters can be set with --set",
                 v.causality
-            ));
+            )
+            .into());
         }
         let bad = |what: &str| format!("--set {name}={text}: `{text}` is not {what}");
         let value = match v.ty {
@@ -143,7 +189,7 @@ impl VariableTable {
             VarType::Boolean => Value::Boolean(match text {
                 "true" | "1" => true,
                 "false" | "0" => false,
-                _ => return Err(bad("a Boolean (true, false, 1, 0)")),
+                _ => return Err(bad("a Boolean (true, false, 1, 0)").into()),
             }),
             VarType::String => Value::String(text.to_owned()),
         };
@@ -297,10 +343,24 @@ mod tests {
         assert!(t
             .parse_parameter("F", "1")
             .unwrap_err()
+            .message
             .contains("not a parameter"));
-        assert!(t
-            .parse_parameter("nope", "1")
-            .unwrap_err()
-            .contains("no variable"));
+        let e = t.parse_parameter("nope", "1").unwrap_err();
+        assert!(e.message.contains("no variable `nope`"), "{e}");
+        assert!(e.hint.unwrap().contains("no parameter has a similar name"));
+    }
+
+    #[test]
+    fn a_misspelled_parameter_gets_the_nearest_names() {
+        let t = table();
+        // One edit from `seed` (levenshtein 1), case ignored; `E` is 4 edits away.
+        assert_eq!(t.parameter_suggestions("sed"), vec!["seed"]);
+        assert_eq!(t.parameter_suggestions("SEEDS"), vec!["seed"]);
+        // Outputs are not suggested (--set sets parameters only): `F` itself is 0 edits from
+        // `f`, the parameter `E` one.
+        assert_eq!(t.parameter_suggestions("f"), vec!["E"]);
+        assert!(t.parameter_suggestions("frobnicate").is_empty());
+        let e = t.parse_parameter("seeed", "1").unwrap_err();
+        assert_eq!(e.hint.as_deref(), Some("did you mean `seed`?"));
     }
 }
