@@ -24,18 +24,17 @@ from fmu_helpers import (
 def harness():
     """The release harness binary, brought up to date with cargo where cargo is available."""
     if shutil.which("cargo"):
+        command = ["cargo", "build", "--release", "--quiet", "--features", "harness"]
         build = subprocess.run(
-            ["cargo", "build", "--release", "--quiet", "--features", "harness", "--bin", "harness"],
+            [*command, "--bin", "harness"],
             cwd=REPO_ROOT,
             capture_output=True,
             text=True,
         )
         if build.returncode != 0:
-            pytest.fail(f"cargo build --release --features harness --bin harness failed:\n{build.stderr}")
+            pytest.fail(f"{' '.join(command)} --bin harness failed:\n{build.stderr}")
     if not HARNESS_BIN.is_file():
-        pytest.fail(
-            f"{HARNESS_BIN} is missing: run `cargo build --release --features harness --bin harness`"
-        )
+        pytest.fail(f"{HARNESS_BIN} is missing: run `{' '.join(command)} --bin harness`")
     return HARNESS_BIN
 
 
@@ -165,8 +164,13 @@ def test_a_failed_run_keeps_the_previous_csv_and_leaves_no_file(harness, fmu_pat
 
     # A misspelled structure file: no CSV of that name, nothing else either.
     other = tmp_path / "missing.csv"
-    bad = run_harness(harness, fmu_path, *DOUBLET_RUN, "--structure", "no_such_file.csv",
-                      "--csv", str(other))
+    bad = run_harness(
+        harness,
+        fmu_path,
+        *DOUBLET_RUN,
+        *("--structure", "no_such_file.csv"),
+        *("--csv", str(other)),
+    )
     assert bad.returncode != 0
     assert files_in(tmp_path) == ["doublet.csv"]
 
@@ -230,7 +234,11 @@ def test_the_vtk_folder_is_printed(harness, fmu_path, tmp_path):
     assert f"VTK: {vtk}" in run.stdout.splitlines()
     assert (vtk / "agglomerate.pvd").is_file()
     # Without the parameter there is no such line.
-    run = run_harness(harness, fmu_path, *("--structure", "doublet", "--final-displacement", "2e-5"),
-                      "--csv", str(tmp_path / "doublet.csv"))
+    run = run_harness(
+        harness,
+        fmu_path,
+        *("--structure", "doublet", "--final-displacement", "2e-5"),
+        *("--csv", str(tmp_path / "doublet.csv")),
+    )
     assert run.returncode == 0, run.stderr
     assert not [line for line in run.stdout.splitlines() if line.startswith("VTK")]
