@@ -320,7 +320,7 @@ fn run(opts: &Options) -> Result<(), Error> {
         .iter()
         .rev()
         .find(|(name, _)| name == VTK_OUTPUT_DIR)
-        .map(|(_, dir)| dir.trim())
+        .map(|(_, dir)| dir)
         .filter(|dir| !dir.is_empty())
         .map(|dir| std::path::absolute(dir).unwrap_or_else(|_| PathBuf::from(dir)));
 
