@@ -15,6 +15,17 @@ bash build/setup.sh --python
 step "cargo fmt --check"
 cargo fmt --check
 
+# The FMU's library (no features) must not depend directly on what only the harness and the
+# study use (issue 9: they made the cdylib's tree 173 crates instead of 78).
+step "direct dependencies of the FMU's library"
+direct=$(cargo tree -e normal --no-default-features --depth 1 --prefix none | awk 'NR > 1 { print $1 }')
+echo $direct
+tools=$(printf '%s\n' $direct | grep -xE 'fmi|plotters|xmlparser|log|libc|strsim|tempfile' || true)
+if [ -n "$tools" ]; then
+    echo "error: the FMU's library depends on $(echo $tools): make them optional (feature harness or study)" >&2
+    exit 1
+fi
+
 step "cargo clippy --all-targets -- -D warnings"
 cargo clippy --all-targets -- -D warnings
 step "cargo clippy --all-targets --all-features -- -D warnings"
