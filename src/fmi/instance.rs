@@ -1,5 +1,7 @@
-//! One FMU instance without any FFI: the FMI 2.0 Co-Simulation state machine, parameter and
-//! input storage, the [`World`] it drives, FMU state snapshots and their serialized form.
+//! One FMU instance without any FFI: its lifecycle (instantiate, initialize, step,
+//! terminate, reset), parameter and input storage, the [`World`] it drives, the status
+//! queries. Value access is in [`super::values`], FMU states in [`super::snapshot`], the
+//! export files in [`super::export_io`], the call table in [`super::state_machine`].
 //!
 //! Owns: everything an `fmi2Component` holds except the host's callbacks. Every public method
 //! corresponds to one `fmi2*` function, checks the state machine first (an "illegal call
@@ -25,261 +27,21 @@
 //! (`threads`) is not state: it is rebuilt when needed.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 
-use crate::export::{bonds_csv, VtkSeries};
-use crate::model::{ModelError, Observables, Params, PlatenPath, World};
+use crate::model::{ModelError, Params, PlatenPath, World};
 use crate::structure::StructureKind;
 
 use super::logging::{LogCategory, LogFilter, LogRecord, Status};
-use super::variables::{
-    self, format_real as real, Binding, Causality, VarType, Variable, DEFAULT_STRUCTURE,
-    PLATEN_DISPLACEMENT_START_M,
-};
+use super::variables::{format_real as real, DEFAULT_STRUCTURE, PLATEN_DISPLACEMENT_START_M};
 
-/// The states of the FMI 2.0 Co-Simulation state machine that this FMU can be in (it never
-/// runs steps asynchronously, so stepInProgress / stepCanceled do not occur. A step refused
-/// with `fmi2Discard` (a platen command above `max_platen_speed`) changes nothing and leaves
-/// the instance in StepComplete, so that the master can retry with another input).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub enum State {
-    /// After `fmi2Instantiate` or `fmi2Reset`.
-    Instantiated,
-    /// Between `fmi2EnterInitializationMode` and `fmi2ExitInitializationMode`.
-    InitializationMode,
-    /// Initialized, ready for `fmi2DoStep` (FMI "slaveInitialized / stepComplete").
-    StepComplete,
-    /// After `fmi2Terminate`.
-    Terminated,
-    /// A computation failed; `fmi2Reset`, `fmi2SetFMUstate` or `fmi2FreeInstance` next.
-    Error,
-    /// An internal error inside a recovery function; only `fmi2FreeInstance` is allowed.
-    Fatal,
-}
-
-/// The 34 functions of the FMI 2.0 Co-Simulation interface.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-#[allow(missing_docs)]
-pub enum FmiFunction {
-    GetTypesPlatform,
-    GetVersion,
-    SetDebugLogging,
-    Instantiate,
-    FreeInstance,
-    SetupExperiment,
-    EnterInitializationMode,
-    ExitInitializationMode,
-    Terminate,
-    Reset,
-    GetReal,
-    GetInteger,
-    GetBoolean,
-    GetString,
-    SetReal,
-    SetInteger,
-    SetBoolean,
-    SetString,
-    GetFMUstate,
-    SetFMUstate,
-    FreeFMUstate,
-    SerializedFMUstateSize,
-    SerializeFMUstate,
-    DeSerializeFMUstate,
-    GetDirectionalDerivative,
-    SetRealInputDerivatives,
-    GetRealOutputDerivatives,
-    DoStep,
-    CancelStep,
-    GetStatus,
-    GetRealStatus,
-    GetIntegerStatus,
-    GetBooleanStatus,
-    GetStringStatus,
-}
-
-impl FmiFunction {
-    /// Every function, for tests and exhaustive checks.
-    pub const ALL: [FmiFunction; 34] = [
-        FmiFunction::GetTypesPlatform,
-        FmiFunction::GetVersion,
-        FmiFunction::SetDebugLogging,
-        FmiFunction::Instantiate,
-        FmiFunction::FreeInstance,
-        FmiFunction::SetupExperiment,
-        FmiFunction::EnterInitializationMode,
-        FmiFunction::ExitInitializationMode,
-        FmiFunction::Terminate,
-        FmiFunction::Reset,
-        FmiFunction::GetReal,
-        FmiFunction::GetInteger,
-        FmiFunction::GetBoolean,
-        FmiFunction::GetString,
-        FmiFunction::SetReal,
-        FmiFunction::SetInteger,
-        FmiFunction::SetBoolean,
-        FmiFunction::SetString,
-        FmiFunction::GetFMUstate,
-        FmiFunction::SetFMUstate,
-        FmiFunction::FreeFMUstate,
-        FmiFunction::SerializedFMUstateSize,
-        FmiFunction::SerializeFMUstate,
-        FmiFunction::DeSerializeFMUstate,
-        FmiFunction::GetDirectionalDerivative,
-        FmiFunction::SetRealInputDerivatives,
-        FmiFunction::GetRealOutputDerivatives,
-        FmiFunction::DoStep,
-        FmiFunction::CancelStep,
-        FmiFunction::GetStatus,
-        FmiFunction::GetRealStatus,
-        FmiFunction::GetIntegerStatus,
-        FmiFunction::GetBooleanStatus,
-        FmiFunction::GetStringStatus,
-    ];
-
-    /// The C name, e.g. `fmi2DoStep`.
-    pub fn name(self) -> &'static str {
-        use FmiFunction::*;
-        match self {
-            GetTypesPlatform => "fmi2GetTypesPlatform",
-            GetVersion => "fmi2GetVersion",
-            SetDebugLogging => "fmi2SetDebugLogging",
-            Instantiate => "fmi2Instantiate",
-            FreeInstance => "fmi2FreeInstance",
-            SetupExperiment => "fmi2SetupExperiment",
-            EnterInitializationMode => "fmi2EnterInitializationMode",
-            ExitInitializationMode => "fmi2ExitInitializationMode",
-            Terminate => "fmi2Terminate",
-            Reset => "fmi2Reset",
-            GetReal => "fmi2GetReal",
-            GetInteger => "fmi2GetInteger",
-            GetBoolean => "fmi2GetBoolean",
-            GetString => "fmi2GetString",
-            SetReal => "fmi2SetReal",
-            SetInteger => "fmi2SetInteger",
-            SetBoolean => "fmi2SetBoolean",
-            SetString => "fmi2SetString",
-            GetFMUstate => "fmi2GetFMUstate",
-            SetFMUstate => "fmi2SetFMUstate",
-            FreeFMUstate => "fmi2FreeFMUstate",
-            SerializedFMUstateSize => "fmi2SerializedFMUstateSize",
-            SerializeFMUstate => "fmi2SerializeFMUstate",
-            DeSerializeFMUstate => "fmi2DeSerializeFMUstate",
-            GetDirectionalDerivative => "fmi2GetDirectionalDerivative",
-            SetRealInputDerivatives => "fmi2SetRealInputDerivatives",
-            GetRealOutputDerivatives => "fmi2GetRealOutputDerivatives",
-            DoStep => "fmi2DoStep",
-            CancelStep => "fmi2CancelStep",
-            GetStatus => "fmi2GetStatus",
-            GetRealStatus => "fmi2GetRealStatus",
-            GetIntegerStatus => "fmi2GetIntegerStatus",
-            GetBooleanStatus => "fmi2GetBooleanStatus",
-            GetStringStatus => "fmi2GetStringStatus",
-        }
-    }
-
-    /// Whether the function may be called in `state` (FMI 2.0.4, section 4.2.4, table of the
-    /// Co-Simulation state machine, restricted to the states above). `fmi2FreeInstance` is
-    /// accepted in every state so that an instance can always be disposed of.
-    pub fn is_allowed_in(self, state: State) -> bool {
-        use FmiFunction::*;
-        use State::*;
-        match self {
-            GetTypesPlatform | GetVersion | FreeInstance => true,
-            // Instantiate creates the instance: never called on one.
-            Instantiate => false,
-            SetDebugLogging
-            | Reset
-            | GetFMUstate
-            | SetFMUstate
-            | FreeFMUstate
-            | SerializedFMUstateSize
-            | SerializeFMUstate
-            | DeSerializeFMUstate => state != Fatal,
-            SetupExperiment | EnterInitializationMode => state == Instantiated,
-            ExitInitializationMode => state == InitializationMode,
-            Terminate | DoStep => state == StepComplete,
-            GetReal | GetInteger | GetBoolean | GetString | GetDirectionalDerivative => {
-                matches!(
-                    state,
-                    InitializationMode | StepComplete | Terminated | Error
-                )
-            }
-            SetReal | SetInteger | SetBoolean | SetString | SetRealInputDerivatives => {
-                matches!(state, Instantiated | InitializationMode | StepComplete)
-            }
-            GetRealOutputDerivatives => matches!(state, StepComplete | Terminated | Error),
-            // Only in stepInProgress, which this FMU never enters.
-            CancelStep => false,
-            GetStatus | GetRealStatus | GetIntegerStatus | GetBooleanStatus | GetStringStatus => {
-                matches!(state, StepComplete | Terminated)
-            }
-        }
-    }
-}
-
-/// Why a call did not succeed: the status to return and the message to log.
-#[derive(Debug, Clone, PartialEq)]
-pub struct FmiError {
-    /// `Discard`, `Error` or `Fatal`.
-    pub status: Status,
-    /// The reason, naming the offending variable / value.
-    pub message: String,
-    /// Whether the model was left modified (the instance goes to [`State::Error`]).
-    pub poisoned: bool,
-    /// Whether the message has been queued for the logger already (by [`Instance`]); the
-    /// exports log the errors of their own argument checks, which have not.
-    pub logged: bool,
-}
-
-impl FmiError {
-    /// A refused call: nothing changed.
-    pub fn refused(message: impl Into<String>) -> Self {
-        FmiError {
-            status: Status::Error,
-            message: message.into(),
-            poisoned: false,
-            logged: false,
-        }
-    }
-
-    /// A failure that left the model in an unusable state.
-    pub fn failed(message: impl Into<String>) -> Self {
-        FmiError {
-            status: Status::Error,
-            message: message.into(),
-            poisoned: true,
-            logged: false,
-        }
-    }
-
-    /// A status query that has no answer (`fmi2Discard`).
-    pub fn discard(message: impl Into<String>) -> Self {
-        FmiError {
-            status: Status::Discard,
-            message: message.into(),
-            poisoned: false,
-            logged: false,
-        }
-    }
-}
-
-/// Result of an FMI call.
-pub type FmiResult<T> = Result<T, FmiError>;
-
-/// `fmi2StatusKind`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum StatusKind {
-    /// `fmi2DoStepStatus`.
-    DoStepStatus,
-    /// `fmi2PendingStatus`.
-    PendingStatus,
-    /// `fmi2LastSuccessfulTime`.
-    LastSuccessfulTime,
-    /// `fmi2Terminated`.
-    Terminated,
-}
+pub use super::export_io::{parse_displacements, CsvTarget, ExportProgress};
+use super::snapshot::Snapshot;
+pub use super::state_machine::{FmiError, FmiFunction, FmiResult, State, StatusKind};
+use super::values::check_finite;
+pub use super::values::MAX_THREADS;
 
 /// Input derivatives set for the next step (`fmi2SetRealInputDerivatives`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -303,48 +65,26 @@ pub struct Settings {
     pub threads: u32,
 }
 
-/// One requested per-bond table (`bond_csv_displacements`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct CsvTarget {
-    /// The displacement as written by the user (names the file `bonds_u<text>.csv`).
-    pub text: String,
-    /// The displacement (m).
-    pub displacement_m: f64,
-    /// Whether the table has been written.
-    pub written: bool,
-}
-
-/// What the exports have written so far; created by `fmi2ExitInitializationMode`.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-pub struct ExportProgress {
-    /// The VTK time series (absolute folder and frames written), if `vtk_output_dir` is set.
-    pub vtk: Option<VtkSeries>,
-    /// Absolute folder of the bond tables (if any are requested).
-    pub csv_dir: Option<PathBuf>,
-    /// The requested bond tables.
-    pub csv_targets: Vec<CsvTarget>,
-}
-
 /// Everything an FMU state snapshot holds: the state machine, parameters, inputs, time,
 /// the world and the export progress. Pointer-free and serde-serializable.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModelState {
-    state: State,
-    params: Params,
-    structure: String,
-    settings: Settings,
-    platen_displacement_m: f64,
-    input_derivatives: Option<InputDerivatives>,
-    time_s: f64,
-    stop_time_s: Option<f64>,
+    pub(super) state: State,
+    pub(super) params: Params,
+    pub(super) structure: String,
+    pub(super) settings: Settings,
+    pub(super) platen_displacement_m: f64,
+    pub(super) input_derivatives: Option<InputDerivatives>,
+    pub(super) time_s: f64,
+    pub(super) stop_time_s: Option<f64>,
     /// The world: provisional (built on demand from the current parameters) in
     /// initialization mode, the simulated one afterwards.
-    world: Option<World>,
-    export: ExportProgress,
+    pub(super) world: Option<World>,
+    pub(super) export: ExportProgress,
 }
 
 impl ModelState {
-    fn new() -> Self {
+    pub(super) fn new() -> Self {
         ModelState {
             state: State::Instantiated,
             params: Params::default(),
@@ -364,76 +104,19 @@ impl ModelState {
 /// is refused (it would block the caller for hours, or forever for an absurd step size).
 pub const MAX_DEM_STEPS_PER_DO_STEP: f64 = 1e8;
 
-/// Largest accepted value of the `threads` parameter.
-pub const MAX_THREADS: i32 = 1024;
-
-/// The message of a VTK frame that could not be written (names the files and the folder).
-fn vtk_frame_error(dir: &Path, k: usize, e: &std::io::Error) -> String {
-    format!(
-        "cannot write VTK frame {k} (agglomerate_{k:06}.vtp, platens_{k:06}.vtp, \
-         agglomerate.pvd) into {}: {e}",
-        dir.display()
-    )
-}
-
-/// Parses `bond_csv_displacements`: comma-separated finite displacements >= 0 (m).
-pub fn parse_displacements(text: &str) -> Result<Vec<CsvTarget>, String> {
-    if text.trim().is_empty() {
-        return Ok(Vec::new());
-    }
-    text.split(',')
-        .map(str::trim)
-        .map(|item| match item.parse::<f64>() {
-            Ok(u) if u.is_finite() && u >= 0.0 => Ok(CsvTarget {
-                text: item.to_string(),
-                displacement_m: u,
-                written: false,
-            }),
-            _ => Err(format!(
-                "bond_csv_displacements = \"{text}\" is invalid: entry `{item}` is not a finite \
-                 displacement >= 0 in m (expected e.g. \"2e-4,5e-4,1e-3\")"
-            )),
-        })
-        .collect()
-}
-
-/// An FMU state created by `fmi2GetFMUstate` or `fmi2DeSerializeFMUstate`.
-#[derive(Debug)]
-struct Snapshot {
-    model: ModelState,
-    /// Cached serialized form (between `fmi2SerializedFMUstateSize` and `fmi2SerializeFMUstate`).
-    serialized: Option<Vec<u8>>,
-}
-
-/// Magic bytes at the start of a serialized FMU state.
-const STATE_MAGIC: &[u8; 8] = b"AGGLOFMU";
-/// Version of the serialized FMU state layout (header and payload).
-const STATE_FORMAT_VERSION: u32 = 2;
-
 /// One FMU instance.
 #[derive(Debug)]
 pub struct Instance {
-    name: String,
-    resource_dir: Option<PathBuf>,
-    model: ModelState,
-    log_filter: LogFilter,
-    pending_logs: Vec<LogRecord>,
+    pub(super) name: String,
+    pub(super) resource_dir: Option<PathBuf>,
+    pub(super) model: ModelState,
+    pub(super) log_filter: LogFilter,
+    pub(super) pending_logs: Vec<LogRecord>,
     /// Live FMU states, keyed by the address of their heap allocation (the opaque
     /// `fmi2FMUstate` handle): handles are checked here, never dereferenced.
-    fmu_states: BTreeMap<usize, Box<Snapshot>>,
+    pub(super) fmu_states: BTreeMap<usize, Box<Snapshot>>,
     /// This instance's thread pool when `threads` > 0 (not state: rebuilt when needed).
-    pool: Option<rayon::ThreadPool>,
-}
-
-fn check_finite(name: &str, value: f64, unit: &str) -> FmiResult<()> {
-    if value.is_finite() {
-        Ok(())
-    } else {
-        Err(FmiError::refused(format!(
-            "{name} = {} {unit} is invalid: must be finite",
-            real(value)
-        )))
-    }
+    pub(super) pool: Option<rayon::ThreadPool>,
 }
 
 impl Instance {
@@ -517,7 +200,7 @@ impl Instance {
     }
 
     /// Runs one FMI call: state check, body, error logging and the Error state transition.
-    fn call<T>(
+    pub(super) fn call<T>(
         &mut self,
         f: FmiFunction,
         body: impl FnOnce(&mut Self) -> FmiResult<T>,
@@ -613,7 +296,7 @@ impl Instance {
 
     /// Builds the world from the current parameters; messages name the offending parameter,
     /// or the file and line of a structure file.
-    fn build_world(&self) -> Result<World, String> {
+    pub(super) fn build_world(&self) -> Result<World, String> {
         let kind = StructureKind::parse(&self.model.structure, self.resource_dir.as_deref())
             .map_err(|e| e.to_string())?;
         let structure = kind.build(&self.model.params).map_err(|e| e.to_string())?;
@@ -621,7 +304,7 @@ impl Instance {
     }
 
     /// Logs, at warning level, the warnings the world raised since the last call.
-    fn log_world_warnings(&mut self) {
+    pub(super) fn log_world_warnings(&mut self) {
         let warnings = match self.model.world.as_mut() {
             Some(world) => world.take_warnings(),
             None => return,
@@ -632,7 +315,7 @@ impl Instance {
     }
 
     /// Builds the (provisional) world if there is none.
-    fn ensure_world(&mut self) -> Result<&World, String> {
+    pub(super) fn ensure_world(&mut self) -> Result<&World, String> {
         if self.model.world.is_none() {
             let world = self.build_world()?;
             let o = world.observables();
@@ -666,88 +349,6 @@ impl Instance {
         })
     }
 
-    /// Resolves the export folders against the working directory, creates the VTK folder
-    /// and writes frame 0.
-    fn start_export(&self) -> Result<ExportProgress, String> {
-        let settings = &self.model.settings;
-        let world = self
-            .model
-            .world
-            .as_ref()
-            .ok_or("no world (internal error)")?;
-        let cwd = || {
-            std::env::current_dir()
-                .map_err(|e| format!("cannot determine the current working directory: {e}"))
-        };
-        let vtk_dir = if settings.vtk_output_dir.is_empty() {
-            None
-        } else {
-            let p = PathBuf::from(&settings.vtk_output_dir);
-            Some(if p.is_relative() { cwd()?.join(p) } else { p })
-        };
-        let vtk = match &vtk_dir {
-            None => None,
-            Some(dir) => {
-                let mut series = VtkSeries::create(dir).map_err(|e| {
-                    format!(
-                        "vtk_output_dir: cannot create the folder {}: {e}",
-                        dir.display()
-                    )
-                })?;
-                series
-                    .write_frame(world)
-                    .map_err(|e| vtk_frame_error(dir, 0, &e))?;
-                Some(series)
-            }
-        };
-        let csv_targets = parse_displacements(&settings.bond_csv_displacements)?;
-        let csv_dir = match (csv_targets.is_empty(), vtk_dir) {
-            (true, _) => None,
-            (false, Some(dir)) => Some(dir),
-            (false, None) => Some(cwd()?),
-        };
-        Ok(ExportProgress {
-            vtk,
-            csv_dir,
-            csv_targets,
-        })
-    }
-
-    /// After a step: a VTK frame if one is due, the bond tables of displacements reached.
-    fn write_exports(&mut self) -> Result<(), String> {
-        let model = &mut self.model;
-        let world = model.world.as_ref().ok_or("no world (internal error)")?;
-        let interval = model.settings.vtk_interval_s;
-        if let Some(series) = &mut model.export.vtk {
-            let due = match series.frames.last() {
-                Some(&(t_last, _)) => {
-                    interval == 0.0 || world.time_s() - t_last >= interval * (1.0 - 1e-9)
-                }
-                None => true,
-            };
-            if due {
-                let k = series.frames.len();
-                let dir = series.dir.clone();
-                series
-                    .write_frame(world)
-                    .map_err(|e| vtk_frame_error(&dir, k, &e))?;
-            }
-        }
-        let u = world.platen_displacement_m();
-        let export = &mut model.export;
-        for target in export.csv_targets.iter_mut().filter(|t| !t.written) {
-            // A relative tolerance, so that a ramp computed as speed x time reaches the value.
-            if u >= target.displacement_m * (1.0 - 1e-9) {
-                let dir = export.csv_dir.as_deref().unwrap_or(Path::new("."));
-                let path = dir.join(format!("bonds_u{}.csv", target.text));
-                std::fs::write(&path, bonds_csv(world))
-                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
-                target.written = true;
-            }
-        }
-        Ok(())
-    }
-
     /// `fmi2Terminate`.
     pub fn terminate(&mut self) -> FmiResult<()> {
         self.call(FmiFunction::Terminate, |s| {
@@ -764,343 +365,6 @@ impl Instance {
             s.model = ModelState::new();
             s.log(Status::Ok, "reset to the state after instantiation");
             Ok(())
-        })
-    }
-
-    fn lookup(&self, vr: u32, ty: VarType, f: FmiFunction) -> FmiResult<&'static Variable> {
-        let v = variables::by_value_reference(vr)
-            .ok_or_else(|| FmiError::refused(format!("unknown value reference {vr}")))?;
-        if v.var_type != ty {
-            return Err(FmiError::refused(format!(
-                "value reference {vr} is `{}`, a {} variable: not accessible with {}",
-                v.name,
-                v.var_type.name(),
-                f.name()
-            )));
-        }
-        Ok(v)
-    }
-
-    /// Checks that `v` may be set now (FMI 2.0 rules for fixed parameters and inputs).
-    fn check_settable(&self, v: &Variable) -> FmiResult<()> {
-        match v.causality {
-            Causality::Output => Err(FmiError::refused(format!(
-                "`{}` is an output and cannot be set",
-                v.name
-            ))),
-            Causality::Input => Ok(()),
-            Causality::Parameter => {
-                if matches!(
-                    self.model.state,
-                    State::Instantiated | State::InitializationMode
-                ) {
-                    Ok(())
-                } else {
-                    Err(FmiError::refused(format!(
-                        "`{}` is a fixed parameter: it can only be set before \
-                         fmi2ExitInitializationMode",
-                        v.name
-                    )))
-                }
-            }
-        }
-    }
-
-    /// Observables for output getters: from the world (built provisionally in
-    /// initialization mode), zeros if there is none (after a failure).
-    fn observables_for_outputs(&mut self, name: &str) -> FmiResult<Observables> {
-        if self.model.state == State::InitializationMode {
-            self.ensure_world().map_err(|e| {
-                FmiError::refused(format!(
-                    "cannot compute `{name}` in initialization mode: {e}"
-                ))
-            })?;
-        }
-        Ok(self
-            .model
-            .world
-            .as_ref()
-            .map(World::observables)
-            .unwrap_or_default())
-    }
-
-    /// `fmi2GetReal`.
-    pub fn get_real(&mut self, vrs: &[u32], values: &mut [f64]) -> FmiResult<()> {
-        self.call(FmiFunction::GetReal, |s| {
-            let mut observables: Option<Observables> = None;
-            for (k, &vr) in vrs.iter().enumerate() {
-                let v = s.lookup(vr, VarType::Real, FmiFunction::GetReal)?;
-                values[k] = match v.binding {
-                    Binding::PlatenDisplacement => s.model.platen_displacement_m,
-                    Binding::RealParam { get, .. } => get(&s.model.params),
-                    Binding::VtkInterval => s.model.settings.vtk_interval_s,
-                    Binding::RealOutput(get) => {
-                        if observables.is_none() {
-                            observables = Some(s.observables_for_outputs(v.name)?);
-                        }
-                        get(observables.as_ref().expect("just computed"))
-                    }
-                    _ => unreachable!("Real variables have Real bindings"),
-                };
-            }
-            Ok(())
-        })
-    }
-
-    /// `fmi2GetInteger`.
-    pub fn get_integer(&mut self, vrs: &[u32], values: &mut [i32]) -> FmiResult<()> {
-        self.call(FmiFunction::GetInteger, |s| {
-            let mut observables: Option<Observables> = None;
-            for (k, &vr) in vrs.iter().enumerate() {
-                let v = s.lookup(vr, VarType::Integer, FmiFunction::GetInteger)?;
-                values[k] = match v.binding {
-                    Binding::Seed => i32::try_from(s.model.params.seed).unwrap_or(i32::MAX),
-                    Binding::Threads => i32::try_from(s.model.settings.threads).unwrap_or(i32::MAX),
-                    Binding::IntegerOutput(get) => {
-                        if observables.is_none() {
-                            observables = Some(s.observables_for_outputs(v.name)?);
-                        }
-                        i32::try_from(get(observables.as_ref().expect("just computed")))
-                            .unwrap_or(i32::MAX)
-                    }
-                    _ => unreachable!("Integer variables have Integer bindings"),
-                };
-            }
-            Ok(())
-        })
-    }
-
-    /// `fmi2GetBoolean` (the FMU has no Boolean variables: any value reference is refused).
-    pub fn get_boolean(&mut self, vrs: &[u32], _values: &mut [bool]) -> FmiResult<()> {
-        self.call(FmiFunction::GetBoolean, |s| {
-            for &vr in vrs {
-                s.lookup(vr, VarType::Boolean, FmiFunction::GetBoolean)?;
-            }
-            Ok(())
-        })
-    }
-
-    /// `fmi2GetString`.
-    pub fn get_string(&mut self, vrs: &[u32]) -> FmiResult<Vec<String>> {
-        self.call(FmiFunction::GetString, |s| {
-            let mut out = Vec::with_capacity(vrs.len());
-            for &vr in vrs {
-                let v = s.lookup(vr, VarType::String, FmiFunction::GetString)?;
-                match v.binding {
-                    Binding::Structure => out.push(s.model.structure.clone()),
-                    Binding::VtkOutputDir => out.push(s.model.settings.vtk_output_dir.clone()),
-                    Binding::BondCsvDisplacements => {
-                        out.push(s.model.settings.bond_csv_displacements.clone())
-                    }
-                    _ => unreachable!("String variables have String bindings"),
-                }
-            }
-            Ok(out)
-        })
-    }
-
-    /// Invalidates the provisional world after a parameter change.
-    fn parameters_changed(&mut self) {
-        if self.model.state != State::StepComplete {
-            self.model.world = None;
-        }
-    }
-
-    /// `fmi2SetReal`. All values are checked before any is applied.
-    pub fn set_real(&mut self, vrs: &[u32], values: &[f64]) -> FmiResult<()> {
-        self.call(FmiFunction::SetReal, |s| {
-            let mut params = s.model.params.clone();
-            let mut displacement = s.model.platen_displacement_m;
-            let mut vtk_interval_s = s.model.settings.vtk_interval_s;
-            let mut params_changed = false;
-            for (&vr, &value) in vrs.iter().zip(values) {
-                let v = s.lookup(vr, VarType::Real, FmiFunction::SetReal)?;
-                s.check_settable(v)?;
-                match v.binding {
-                    Binding::PlatenDisplacement => {
-                        if !(value.is_finite() && value >= 0.0) {
-                            return Err(FmiError::refused(format!(
-                                "{} = {} m is invalid: must be finite and >= 0 \
-                                 (the platen cannot rise above its first-touch position)",
-                                v.name,
-                                real(value)
-                            )));
-                        }
-                        displacement = value;
-                    }
-                    Binding::RealParam { set, .. } => {
-                        check_finite(v.name, value, v.unit.unwrap_or(""))?;
-                        let mut candidate = params.clone();
-                        set(&mut candidate, value);
-                        // Only this parameter's own range is checked here; a violation
-                        // naming another parameter is reported when the world is built.
-                        if let Err(e) = candidate.validate() {
-                            if e.name == v.name {
-                                return Err(FmiError::refused(e.to_string()));
-                            }
-                        }
-                        params = candidate;
-                        params_changed = true;
-                    }
-                    Binding::VtkInterval => {
-                        if !(value.is_finite() && value >= 0.0) {
-                            return Err(FmiError::refused(format!(
-                                "{} = {} s is invalid: must be finite and >= 0",
-                                v.name,
-                                real(value)
-                            )));
-                        }
-                        vtk_interval_s = value;
-                    }
-                    _ => unreachable!("Real variables have Real bindings"),
-                }
-            }
-            s.model.platen_displacement_m = displacement;
-            s.model.settings.vtk_interval_s = vtk_interval_s;
-            if params_changed {
-                s.model.params = params;
-                s.parameters_changed();
-            }
-            Ok(())
-        })
-    }
-
-    /// `fmi2SetInteger`.
-    pub fn set_integer(&mut self, vrs: &[u32], values: &[i32]) -> FmiResult<()> {
-        self.call(FmiFunction::SetInteger, |s| {
-            let mut seed = s.model.params.seed;
-            let mut threads = s.model.settings.threads;
-            for (&vr, &value) in vrs.iter().zip(values) {
-                let v = s.lookup(vr, VarType::Integer, FmiFunction::SetInteger)?;
-                s.check_settable(v)?;
-                match v.binding {
-                    Binding::Seed => {
-                        seed = u64::try_from(value).map_err(|_| {
-                            FmiError::refused(format!("seed = {value} is invalid: must be >= 0"))
-                        })?;
-                    }
-                    Binding::Threads => {
-                        threads = u32::try_from(value)
-                            .ok()
-                            .filter(|_| value <= MAX_THREADS)
-                            .ok_or_else(|| {
-                                FmiError::refused(format!(
-                                    "threads = {value} is invalid: must be in 0..={MAX_THREADS} \
-                                     (0 = the process-wide rayon pool)"
-                                ))
-                            })?;
-                    }
-                    _ => unreachable!("settable Integer variables are parameters"),
-                }
-            }
-            s.model.settings.threads = threads;
-            if seed != s.model.params.seed {
-                s.model.params.seed = seed;
-                s.parameters_changed();
-            }
-            Ok(())
-        })
-    }
-
-    /// `fmi2SetBoolean` (no Boolean variables: any value reference is refused).
-    pub fn set_boolean(&mut self, vrs: &[u32], _values: &[bool]) -> FmiResult<()> {
-        self.call(FmiFunction::SetBoolean, |s| {
-            for &vr in vrs {
-                s.lookup(vr, VarType::Boolean, FmiFunction::SetBoolean)?;
-            }
-            Ok(())
-        })
-    }
-
-    /// `fmi2SetString`. A structure name that is neither built-in nor a path is refused at
-    /// once; a file is read when the world is built.
-    pub fn set_string(&mut self, vrs: &[u32], values: &[String]) -> FmiResult<()> {
-        self.call(FmiFunction::SetString, |s| {
-            let mut structure = None;
-            let mut settings = s.model.settings.clone();
-            for (&vr, value) in vrs.iter().zip(values) {
-                let v = s.lookup(vr, VarType::String, FmiFunction::SetString)?;
-                s.check_settable(v)?;
-                match v.binding {
-                    Binding::Structure => {
-                        StructureKind::parse(value, s.resource_dir.as_deref()).map_err(|e| {
-                            FmiError::refused(format!("structure = \"{value}\" is invalid: {e}"))
-                        })?;
-                        structure = Some(value.clone());
-                    }
-                    Binding::VtkOutputDir => settings.vtk_output_dir = value.clone(),
-                    Binding::BondCsvDisplacements => {
-                        parse_displacements(value).map_err(FmiError::refused)?;
-                        settings.bond_csv_displacements = value.clone();
-                    }
-                    _ => unreachable!("String variables have String bindings"),
-                }
-            }
-            s.model.settings = settings;
-            if let Some(structure) = structure {
-                s.model.structure = structure;
-                s.parameters_changed();
-            }
-            Ok(())
-        })
-    }
-
-    /// `fmi2SetRealInputDerivatives`: orders 1 and 2 of `platen_displacement`, used by the
-    /// next `fmi2DoStep` only.
-    pub fn set_real_input_derivatives(
-        &mut self,
-        vrs: &[u32],
-        orders: &[i32],
-        values: &[f64],
-    ) -> FmiResult<()> {
-        self.call(FmiFunction::SetRealInputDerivatives, |s| {
-            let mut d = s.model.input_derivatives.unwrap_or_default();
-            for ((&vr, &order), &value) in vrs.iter().zip(orders).zip(values) {
-                let v = s.lookup(vr, VarType::Real, FmiFunction::SetRealInputDerivatives)?;
-                if v.causality != Causality::Input {
-                    return Err(FmiError::refused(format!(
-                        "`{}` is not an input: input derivatives are only defined for inputs",
-                        v.name
-                    )));
-                }
-                check_finite(
-                    &format!("derivative of order {order} of {}", v.name),
-                    value,
-                    "",
-                )?;
-                match order {
-                    1 => d.velocity_m_s = value,
-                    2 => d.acceleration_m_s2 = value,
-                    _ => {
-                        return Err(FmiError::refused(format!(
-                            "derivative order {order} of `{}` is not supported (1 or 2)",
-                            v.name
-                        )))
-                    }
-                }
-            }
-            if !vrs.is_empty() {
-                s.model.input_derivatives = Some(d);
-            }
-            Ok(())
-        })
-    }
-
-    /// `fmi2GetRealOutputDerivatives`: not supported (maxOutputDerivativeOrder = 0).
-    pub fn get_real_output_derivatives(&mut self) -> FmiResult<()> {
-        self.call(FmiFunction::GetRealOutputDerivatives, |_| {
-            Err(FmiError::refused(
-                "output derivatives are not provided (maxOutputDerivativeOrder = 0)",
-            ))
-        })
-    }
-
-    /// `fmi2GetDirectionalDerivative`: not supported.
-    pub fn get_directional_derivative(&mut self) -> FmiResult<()> {
-        self.call(FmiFunction::GetDirectionalDerivative, |_| {
-            Err(FmiError::refused(
-                "directional derivatives are not provided (providesDirectionalDerivative = false)",
-            ))
         })
     }
 
@@ -1265,245 +529,13 @@ impl Instance {
             Err(Self::status_unavailable(kind, FmiFunction::GetStringStatus))
         })
     }
-
-    fn insert_state(&mut self, model: ModelState) -> usize {
-        let snapshot = Box::new(Snapshot {
-            model,
-            serialized: None,
-        });
-        let handle = &*snapshot as *const Snapshot as usize;
-        self.fmu_states.insert(handle, snapshot);
-        handle
-    }
-
-    fn state_mut(&mut self, handle: usize) -> FmiResult<&mut Snapshot> {
-        self.fmu_states
-            .get_mut(&handle)
-            .map(|b| &mut **b)
-            .ok_or_else(|| {
-                FmiError::refused(format!(
-                    "{handle:#x} is not an FMU state of this instance (never created here, or \
-                     already freed)"
-                ))
-            })
-    }
-
-    /// `fmi2GetFMUstate`: a snapshot of the whole model (state machine, parameters, inputs,
-    /// time, world). With `existing`, that snapshot is overwritten and its handle returned.
-    pub fn get_fmu_state(&mut self, existing: Option<usize>) -> FmiResult<usize> {
-        self.call(FmiFunction::GetFMUstate, |s| {
-            let model = s.model.clone();
-            match existing {
-                Some(handle) => {
-                    let snap = s.state_mut(handle)?;
-                    snap.model = model;
-                    snap.serialized = None;
-                    Ok(handle)
-                }
-                None => Ok(s.insert_state(model)),
-            }
-        })
-    }
-
-    /// `fmi2SetFMUstate`: restores a snapshot (also out of the Error state). A snapshot whose
-    /// `structure` differs from the instance's current `structure` parameter is refused, so
-    /// that a state file of another agglomerate cannot silently replace the configured one.
-    pub fn set_fmu_state(&mut self, handle: usize) -> FmiResult<()> {
-        self.call(FmiFunction::SetFMUstate, |s| {
-            let snapshot = s.state_mut(handle)?.model.clone();
-            if snapshot.structure != s.model.structure {
-                return Err(FmiError::refused(format!(
-                    "the FMU state {handle:#x} was saved with structure = \"{}\", this instance \
-                     has structure = \"{}\": a state of another structure is refused (set the \
-                     structure parameter to the state's before restoring it)",
-                    snapshot.structure, s.model.structure
-                )));
-            }
-            s.model = snapshot;
-            s.log(
-                Status::Ok,
-                format!(
-                    "FMU state restored: t = {} s, state {:?}",
-                    s.model.time_s, s.model.state
-                ),
-            );
-            Ok(())
-        })
-    }
-
-    /// `fmi2FreeFMUstate`.
-    pub fn free_fmu_state(&mut self, handle: usize) -> FmiResult<()> {
-        self.call(FmiFunction::FreeFMUstate, |s| {
-            s.fmu_states.remove(&handle).map(drop).ok_or_else(|| {
-                FmiError::refused(format!(
-                    "{handle:#x} is not an FMU state of this instance (never created here, or \
-                     already freed)"
-                ))
-            })
-        })
-    }
-
-    /// `fmi2SerializedFMUstateSize`.
-    pub fn serialized_fmu_state_size(&mut self, handle: usize) -> FmiResult<usize> {
-        self.call(FmiFunction::SerializedFMUstateSize, |s| {
-            let snap = s.state_mut(handle)?;
-            if snap.serialized.is_none() {
-                snap.serialized = Some(encode_state(&snap.model)?);
-            }
-            Ok(snap.serialized.as_ref().map_or(0, Vec::len))
-        })
-    }
-
-    /// `fmi2SerializeFMUstate`: writes the serialized state into `out`, whose length must be
-    /// the size reported by [`Self::serialized_fmu_state_size`].
-    pub fn serialize_fmu_state(&mut self, handle: usize, out: &mut [u8]) -> FmiResult<()> {
-        self.call(FmiFunction::SerializeFMUstate, |s| {
-            let snap = s.state_mut(handle)?;
-            if snap.serialized.is_none() {
-                snap.serialized = Some(encode_state(&snap.model)?);
-            }
-            let bytes = snap.serialized.as_ref().expect("just encoded");
-            if bytes.len() != out.len() {
-                return Err(FmiError::refused(format!(
-                    "buffer of {} bytes given, the serialized FMU state has {} bytes \
-                     (fmi2SerializedFMUstateSize)",
-                    out.len(),
-                    bytes.len()
-                )));
-            }
-            out.copy_from_slice(bytes);
-            Ok(())
-        })
-    }
-
-    /// `fmi2DeSerializeFMUstate`: a new FMU state from a buffer written by
-    /// `fmi2SerializeFMUstate` (possibly in another process). Foreign, truncated or corrupt
-    /// buffers are refused.
-    pub fn deserialize_fmu_state(&mut self, bytes: &[u8]) -> FmiResult<usize> {
-        self.call(FmiFunction::DeSerializeFMUstate, |s| {
-            let model = decode_state(bytes).map_err(FmiError::refused)?;
-            Ok(s.insert_state(model))
-        })
-    }
-}
-
-/// FNV-1a 64 of `bytes` (the payload checksum).
-fn checksum(bytes: &[u8]) -> u64 {
-    bytes.iter().fold(0xcbf2_9ce4_8422_2325_u64, |h, &b| {
-        (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
-    })
-}
-
-/// Header: magic, format version (u32 LE), GUID length (u16 LE) and bytes, crate version
-/// length (u16 LE) and bytes, payload length (u64 LE), payload checksum (u64 LE); then the
-/// postcard payload.
-fn encode_state(model: &ModelState) -> FmiResult<Vec<u8>> {
-    let payload = postcard::to_allocvec(model)
-        .map_err(|e| FmiError::refused(format!("cannot serialize the FMU state: {e}")))?;
-    let guid = variables::guid();
-    let version = env!("CARGO_PKG_VERSION");
-    let mut out = Vec::with_capacity(payload.len() + 96);
-    out.extend_from_slice(STATE_MAGIC);
-    out.extend_from_slice(&STATE_FORMAT_VERSION.to_le_bytes());
-    for text in [guid.as_str(), version] {
-        out.extend_from_slice(&(text.len() as u16).to_le_bytes());
-        out.extend_from_slice(text.as_bytes());
-    }
-    out.extend_from_slice(&(payload.len() as u64).to_le_bytes());
-    out.extend_from_slice(&checksum(&payload).to_le_bytes());
-    out.extend_from_slice(&payload);
-    Ok(out)
-}
-
-/// A byte reader that reports truncation.
-struct Reader<'a> {
-    bytes: &'a [u8],
-}
-
-impl<'a> Reader<'a> {
-    fn take(&mut self, n: usize, what: &str) -> Result<&'a [u8], String> {
-        if self.bytes.len() < n {
-            return Err(format!("the serialized FMU state is truncated ({what})"));
-        }
-        let (head, tail) = self.bytes.split_at(n);
-        self.bytes = tail;
-        Ok(head)
-    }
-
-    fn u16(&mut self, what: &str) -> Result<u16, String> {
-        let b = self.take(2, what)?;
-        Ok(u16::from_le_bytes([b[0], b[1]]))
-    }
-
-    fn u32(&mut self, what: &str) -> Result<u32, String> {
-        let b = self.take(4, what)?;
-        Ok(u32::from_le_bytes(b.try_into().expect("4 bytes")))
-    }
-
-    fn u64(&mut self, what: &str) -> Result<u64, String> {
-        let b = self.take(8, what)?;
-        Ok(u64::from_le_bytes(b.try_into().expect("8 bytes")))
-    }
-
-    fn text(&mut self, what: &str) -> Result<&'a str, String> {
-        let n = self.u16(what)? as usize;
-        std::str::from_utf8(self.take(n, what)?).map_err(|_| format!("{what} is not UTF-8"))
-    }
-}
-
-fn decode_state(bytes: &[u8]) -> Result<ModelState, String> {
-    let mut r = Reader { bytes };
-    if r.take(STATE_MAGIC.len(), "magic")? != STATE_MAGIC {
-        return Err("not a serialized FMU state of AgglomerateCompression (bad magic)".into());
-    }
-    let format = r.u32("format version")?;
-    if format != STATE_FORMAT_VERSION {
-        return Err(format!(
-            "serialized FMU state format {format} is not supported (expected {STATE_FORMAT_VERSION})"
-        ));
-    }
-    let guid = r.text("GUID")?;
-    if guid != variables::guid() {
-        return Err(format!(
-            "the serialized FMU state belongs to another model interface (GUID {guid}, this FMU \
-             has {})",
-            variables::guid()
-        ));
-    }
-    let version = r.text("crate version")?;
-    if version != env!("CARGO_PKG_VERSION") {
-        return Err(format!(
-            "the serialized FMU state was written by agglomerate_fmu {version}, this is {}",
-            env!("CARGO_PKG_VERSION")
-        ));
-    }
-    let len = r.u64("payload length")?;
-    let sum = r.u64("checksum")?;
-    let len = usize::try_from(len).map_err(|_| "payload length too large".to_string())?;
-    let payload = r.take(len, "payload")?;
-    if !r.bytes.is_empty() {
-        return Err(format!(
-            "{} unexpected bytes after the serialized FMU state",
-            r.bytes.len()
-        ));
-    }
-    if checksum(payload) != sum {
-        return Err("the serialized FMU state is corrupt (checksum mismatch)".into());
-    }
-    let (model, rest): (ModelState, &[u8]) = postcard::take_from_bytes(payload)
-        .map_err(|e| format!("the serialized FMU state is corrupt: {e}"))?;
-    if !rest.is_empty() {
-        return Err("the serialized FMU state is corrupt (trailing payload bytes)".into());
-    }
-    if model.state == State::Fatal {
-        return Err("the serialized FMU state is in the Fatal state".into());
-    }
-    Ok(model)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::fmi::logging::LogCategory;
+    use crate::fmi::variables::{self, Causality, VarType};
 
     fn vr(name: &str) -> u32 {
         variables::by_name(name).unwrap().value_reference

@@ -1,8 +1,13 @@
 //! The FMI 2.0 Co-Simulation boundary (the only `unsafe` code).
 //!
-//! - [`variables`]: the variable table, `modelDescription.xml`, the GUID, the HTML docs.
-//! - [`instance`]: one instance without FFI: state machine, parameters, inputs, stepping,
-//!   FMU state snapshots and their serialized form.
+//! - [`variables`]: the variable table (names, value references, units, bindings).
+//! - [`model_description`]: `modelDescription.xml` and the GUID, rendered from the table.
+//! - [`documentation`]: the FMU's `documentation/index.html`, rendered from the table.
+//! - [`instance`]: one instance without FFI: lifecycle, stepping, status queries.
+//! - [`state_machine`]: the states, the 34 functions and where each is allowed, call errors.
+//! - [`values`]: `fmi2Get*` / `fmi2Set*` and input derivatives through the table.
+//! - [`snapshot`]: the FMU state store and the serialized form of a state.
+//! - [`export_io`]: VTK series and per-bond tables written during a run.
 //! - [`logging`]: log categories, the per-instance category filter, `%` escaping.
 //! - [`uri`]: decoding of `fmuResourceLocation`.
 //! - [`resources`]: the contents of the FMU's `resources/` folder.
@@ -10,12 +15,20 @@
 //!   [`instance::Instance`] inside `catch_unwind`, and pass queued messages to the host's
 //!   logger. Nothing else in the crate is `unsafe`.
 
+pub mod documentation;
+pub mod export_io;
 pub mod exports;
 pub mod instance;
 pub mod logging;
+pub mod model_description;
 pub mod resources;
+pub mod snapshot;
+pub mod state_machine;
 pub mod uri;
+pub mod values;
 pub mod variables;
 
-pub use instance::{FmiFunction, Instance, State};
-pub use variables::{documentation_html, guid, model_description_xml};
+pub use documentation::documentation_html;
+pub use instance::Instance;
+pub use model_description::{guid, model_description_xml};
+pub use state_machine::{FmiFunction, State};
