@@ -3,12 +3,14 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="AgglomerateCompression"
-  guid="{5b7343a9-76ab-7fb2-ab70-d912d4b99540}"
+  guid="{488a1443-5a79-c8bb-46f8-102c7d66946a}"
   description="DEM of a bonded agglomerate (rigid spheres, Timoshenko beam bonds, Hertz-Mindlin contacts) crushed between two flat platens"
   version="0.1.0"
   generationTool="agglomerate_fmu 0.1.0"
-  variableNamingConvention="flat"
-  numberOfEventIndicators="0">
+  author="agglomerate_fmu maintainers"
+  license="MIT OR Apache-2.0"
+  generationDateAndTime="2026-12-15T00:00:00Z"
+  variableNamingConvention="flat">
   <CoSimulation
     modelIdentifier="AgglomerateCompression"
     needsExecutionTool="false"
@@ -221,7 +223,7 @@
       <Real unit="1/s" start="0"/>
     </ScalarVariable>
     <!-- index 46 -->
-    <ScalarVariable name="max_platen_speed" valueReference="234" causality="parameter" variability="fixed" initial="exact" description="Largest accepted platen speed within a communication step; a faster command (a sudden jump of platen_displacement) is refused with fmi2Discard and nothing moves">
+    <ScalarVariable name="max_platen_speed" valueReference="234" causality="parameter" variability="fixed" initial="exact" description="Largest accepted platen speed within a communication step; a faster command (a sudden jump of platen_displacement) is refused with fmi2Error (not fmi2Discard: no shorter step can meet a speed limit) and nothing moves">
       <Real unit="m/s" start="0.5"/>
     </ScalarVariable>
     <!-- index 47 -->
@@ -243,23 +245,23 @@
   </ModelVariables>
   <ModelStructure>
     <Outputs>
-      <Unknown index="2" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="3" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="4" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="5" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="6" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="7" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="8" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="9" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="10" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="11" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="12" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="13" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="14" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="15" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="16" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="17" dependencies="1" dependenciesKind="dependent"/>
-      <Unknown index="18" dependencies="1" dependenciesKind="dependent"/>
+      <Unknown index="2" dependencies="" dependenciesKind=""/>
+      <Unknown index="3" dependencies="" dependenciesKind=""/>
+      <Unknown index="4" dependencies="" dependenciesKind=""/>
+      <Unknown index="5" dependencies="" dependenciesKind=""/>
+      <Unknown index="6" dependencies="" dependenciesKind=""/>
+      <Unknown index="7" dependencies="" dependenciesKind=""/>
+      <Unknown index="8" dependencies="" dependenciesKind=""/>
+      <Unknown index="9" dependencies="" dependenciesKind=""/>
+      <Unknown index="10" dependencies="" dependenciesKind=""/>
+      <Unknown index="11" dependencies="" dependenciesKind=""/>
+      <Unknown index="12" dependencies="" dependenciesKind=""/>
+      <Unknown index="13" dependencies="" dependenciesKind=""/>
+      <Unknown index="14" dependencies="" dependenciesKind=""/>
+      <Unknown index="15" dependencies="" dependenciesKind=""/>
+      <Unknown index="16" dependencies="" dependenciesKind=""/>
+      <Unknown index="17" dependencies="" dependenciesKind=""/>
+      <Unknown index="18" dependencies="" dependenciesKind=""/>
     </Outputs>
     <InitialUnknowns>
       <Unknown index="2" dependencies="19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 39 40 41 42 43 44 45 46"/>

@@ -111,7 +111,7 @@ pub fn documentation_html() -> String {
          stays in initialization mode), or after a computed <code>fmi2DoStep</code> (the \
          instance goes to the error state).</p>"
     );
-    let _ = writeln!(h, "<h2>Errors, refused calls and fmi2Discard</h2>");
+    let _ = writeln!(h, "<h2>Errors and refused calls</h2>");
     let _ = writeln!(
         h,
         "<p>Every <code>fmi2Error</code>, <code>fmi2Discard</code> and <code>fmi2Warning</code> \
@@ -127,15 +127,15 @@ pub fn documentation_html() -> String {
          <code>fmi2SetReal</code> / <code>fmi2SetInteger</code> / <code>fmi2SetString</code> \
          already), a <code>communicationStepSize</code> &lt;= 0 or non-finite, a \
          <code>currentCommunicationPoint</code> that does not match the FMU's time, a step \
-         past <code>stopTime</code>, a step needing more than {max_steps:e} DEM time steps, \
-         and at <code>fmi2ExitInitializationMode</code> a model that cannot be built (a \
+         past <code>stopTime</code>, a step needing more than {max_steps:e} DEM time steps, a \
+         platen command faster than <code>max_platen_speed</code> anywhere on the step (a \
+         sudden jump of <code>platen_displacement</code>, or input derivatives that fast; \
+         <code>fmi2Error</code> rather than <code>fmi2Discard</code>, which FMI 2.0 defines \
+         as \"retry with a shorter step\" and which no shorter step could satisfy, so that \
+         every host stops at the first such step: give the input as a ramp), and at <code>fmi2ExitInitializationMode</code> a model that cannot be built (a \
          structure file that is missing, unreadable or malformed, with file and line; \
          overlapping particles; no bonds; a <code>time_step</code> above the critical time \
-         step; parameters inconsistent with each other). <code>fmi2DoStep</code> returns \
-         <code>fmi2Discard</code>, also changing nothing, for a platen command faster than \
-         <code>max_platen_speed</code> (a sudden jump of <code>platen_displacement</code>, or \
-         input derivatives that fast): repeat the step with a smaller change or a longer \
-         step. A failure after the model has changed (the integration became unstable, an \
+         step; parameters inconsistent with each other). A failure after the model has changed (the integration became unstable, an \
          export file could not be written after the step, an internal error) returns \
          <code>fmi2Error</code> and moves the instance to the error state, from which \
          <code>fmi2Reset</code> or <code>fmi2SetFMUstate</code> recover. \

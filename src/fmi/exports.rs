@@ -1088,7 +1088,7 @@ mod tests {
         let uri = c"file:///tmp/a%20b";
         let c = instantiate(&log, "{wrong}", fmi2Type_fmi2CoSimulation, uri);
         assert!(c.is_null());
-        let c = instantiate(&log, &variables::guid(), 0, uri);
+        let c = instantiate(&log, variables::guid(), 0, uri);
         assert!(c.is_null());
         let msgs = log.lock().unwrap().clone();
         assert!(msgs.iter().any(|m| m.2.contains("fmuGUID")), "{msgs:?}");
@@ -1111,7 +1111,7 @@ mod tests {
         let log = Log::default();
         let c = instantiate(
             &log,
-            &variables::guid(),
+            variables::guid(),
             fmi2Type_fmi2CoSimulation,
             c"file:///tmp/r%C3%A9s%20dir",
         );
@@ -1249,7 +1249,7 @@ mod tests {
         let log = Log::default();
         let c = instantiate(
             &log,
-            &variables::guid(),
+            variables::guid(),
             fmi2Type_fmi2CoSimulation,
             c"file:///tmp",
         );
@@ -1282,7 +1282,7 @@ mod tests {
             let log = Log::default();
             let c = instantiate(
                 &log,
-                &variables::guid(),
+                variables::guid(),
                 fmi2Type_fmi2CoSimulation,
                 c"file:///tmp",
             );

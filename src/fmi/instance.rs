@@ -13,8 +13,9 @@
 //! value, mismatched communication point, a step past stopTime or needing more than
 //! [`MAX_DEM_STEPS_PER_DO_STEP`] DEM steps) changes nothing and leaves the state as it was,
 //! so the reason can be logged and the call repeated with valid arguments. `fmi2DoStep`
-//! returns `fmi2Discard` (also changing nothing) for a platen command faster than
-//! `max_platen_speed`, which a retry with a smaller change or a longer step can satisfy. A
+//! returns `fmi2Error` (also changing nothing) for a platen command faster than
+//! `max_platen_speed`: not `fmi2Discard`, which FMI 2.0 defines as "retry with a shorter
+//! step" and which hosts retry forever, since no shorter step can meet a speed limit. A
 //! failure after the model was modified (an unstable integration, an export file that cannot
 //! be written after the step was computed, a panic) moves the instance to [`State::Error`],
 //! from which `fmi2Reset` or `fmi2SetFMUstate` recover. A panic inside the recovery functions
@@ -453,9 +454,15 @@ impl Instance {
                     return Err(FmiError::refused(e.to_string()))
                 }
                 // A sudden jump of the input, refused before any integration step: nothing
-                // changed, and a retry with a smaller change (or a longer step) can succeed.
+                // changed. fmi2Error, not fmi2Discard: FMI 2.0 defines Discard as "repeat
+                // with a shorter step", which can never meet a speed limit (hosts retried
+                // forever), while every host stops at an Error.
                 Err(e @ ModelError::PlatenTooFast { .. }) => {
-                    return Err(FmiError::discard(e.to_string()))
+                    return Err(FmiError::refused(format!(
+                        "{e}: the input moves the platen faster than max_platen_speed (a \
+                         sudden jump of platen_displacement?); a shorter step cannot help. \
+                         Give the input as a ramp, or raise max_platen_speed"
+                    )))
                 }
                 Err(e) => {
                     return Err(FmiError::failed(format!(
@@ -725,6 +732,19 @@ mod tests {
     }
 
     #[test]
+    fn setting_the_input_changes_no_output_before_a_step() {
+        // The behaviour behind `dependencies=""` in <Outputs>: the outputs are those of the
+        // last communication point until fmi2DoStep moves the platen.
+        let mut i = initialized("doublet");
+        ramp(&mut i, 5, 1e-3, 2e-3);
+        let before = outputs(&mut i);
+        i.set_real(&[vr("platen_displacement")], &[50e-6]).unwrap();
+        assert_eq!(outputs(&mut i), before);
+        i.do_step(i.time_s(), 1e-3).unwrap();
+        assert_ne!(outputs(&mut i), before, "the step moves the platen");
+    }
+
+    #[test]
     fn stop_time_is_enforced() {
         let mut i = Instance::new("t", None, false);
         i.setup_experiment(None, 0.0, Some(2e-3)).unwrap();
@@ -755,6 +775,54 @@ mod tests {
         i.do_step(1e-3, 1e-3).unwrap();
         i.get_real(&[vr("applied_displacement")], &mut v).unwrap();
         assert_eq!(v[0], 0.0);
+    }
+
+    #[test]
+    fn input_derivatives_start_from_the_current_platen_position() {
+        // The probe of issue 9: the platen at 20 um (10 ms at 2 mm/s), the host sets
+        // u = 22 um with du/dt = -2 mm/s for a 1 ms step. The continuous path,
+        // u(tau) = 22e-6 - 2e-3 tau + (20e-6 - 22e-6)(1 - tau / 1e-3) = 20e-6 m, holds the
+        // platen still: speed 0 along the step, end at u + v D = 20 um. (Taken as the
+        // position at the start, the 22 um made it jump 2 um in the first sub-step.)
+        let mut i = initialized("doublet");
+        ramp(&mut i, 10, 1e-3, 2e-3);
+        let u0 = i.world().unwrap().platen_displacement_m();
+        assert!((u0 - 20e-6).abs() < 1e-18, "{u0}");
+        i.set_real(&[vr("platen_displacement")], &[22e-6]).unwrap();
+        i.set_real_input_derivatives(&[vr("platen_displacement")], &[1], &[-2e-3])
+            .unwrap();
+        i.do_step(i.time_s(), 1e-3).unwrap();
+        let platens = i.world().unwrap().platens();
+        // Round-off of the path: a few ulp of 2e-6 m over 1e-3 s, well below 1e-9 m/s.
+        assert!(
+            platens.velocity_m_s.abs() < 1e-9,
+            "{}",
+            platens.velocity_m_s
+        );
+        assert!((platens.displacement_m - 20e-6).abs() < 1e-18);
+    }
+
+    #[test]
+    fn the_speed_guard_sees_the_speed_of_the_offset() {
+        // From u0 = 20 um: u = u0 + 0.4 mm, du/dt = 0.3 m/s, d2u/dt2 = -600 m/s^2, D = 1 ms.
+        // Speed along the continuous path: 0.3 - 600 tau + 0.4e-3 / 1e-3 = 0.7 - 600 tau,
+        // 0.7 m/s at the start, above max_platen_speed = 0.5 m/s: refused. (The mean speed,
+        // 0.4 m/s, and the host's polynomial's end speeds, 0.3 m/s, are all below it.)
+        let mut i = initialized("doublet");
+        ramp(&mut i, 10, 1e-3, 2e-3);
+        let u0 = i.world().unwrap().platen_displacement_m();
+        let vr_u = vr("platen_displacement");
+        i.set_real(&[vr_u], &[u0 + 0.4e-3]).unwrap();
+        i.set_real_input_derivatives(&[vr_u, vr_u], &[1, 2], &[0.3, -600.0])
+            .unwrap();
+        let e = i.do_step(i.time_s(), 1e-3).unwrap_err();
+        assert!(e.message.contains("max_platen_speed"), "{}", e.message);
+        // Without the offset (u = u0): speed 0.3 - 600 tau, at most 0.3 m/s: accepted, and
+        // the platen ends at u0 + 0.3e-3 - 300 * 1e-6 = u0.
+        i.set_real(&[vr_u], &[u0]).unwrap();
+        i.do_step(i.time_s(), 1e-3).unwrap();
+        let u_end = i.world().unwrap().platen_displacement_m();
+        assert!((u_end - u0).abs() < 1e-15, "{u_end}");
     }
 
     #[test]
@@ -809,18 +877,11 @@ mod tests {
         i.serialize_fmu_state(s, &mut buf).unwrap();
         let mut j = Instance::new("other", None, false);
         let s2 = j.deserialize_fmu_state(&buf).unwrap();
-        // A state of another structure is refused, and changes nothing.
-        let e = j.set_fmu_state(s2).unwrap_err();
-        assert!(
-            e.message.contains("\"doublet\"") && e.message.contains("\"cubic_tetrahedral\""),
-            "{}",
-            e.message
-        );
-        assert_eq!(j.state(), State::Instantiated);
-        j.set_string(&[vr("structure")], &["doublet".to_string()])
-            .unwrap();
+        // The state carries its parameters: restored into an instance configured with
+        // another structure (the default, cubic_tetrahedral), it brings its own along.
         j.set_fmu_state(s2).unwrap();
         assert_eq!(j.state(), State::StepComplete);
+        assert_eq!(j.get_string(&[vr("structure")]).unwrap(), ["doublet"]);
         assert_eq!(outputs(&mut j), at_snapshot);
         ramp(&mut j, 10, 1e-3, 2e-3);
         assert_eq!(outputs(&mut j), later);
@@ -837,8 +898,15 @@ mod tests {
         foreign[15] ^= 0x01; // inside the GUID
         let e = j.deserialize_fmu_state(&foreign).unwrap_err();
         assert!(e.message.contains("GUID"), "{}", e.message);
-        let mut longer = buf.clone();
-        longer.push(0);
+        // A larger buffer: serialized with zero padding, which deserializes; a non-zero
+        // byte after the state is refused.
+        let mut longer = vec![0xffu8; n + 16];
+        i.serialize_fmu_state(s, &mut longer).unwrap();
+        assert_eq!(&longer[..n], &buf[..], "the state comes first");
+        assert!(longer[n..].iter().all(|&b| b == 0), "the rest is zeroed");
+        let s3 = j.deserialize_fmu_state(&longer).unwrap();
+        j.free_fmu_state(s3).unwrap();
+        longer[n + 3] = 1;
         assert!(j.deserialize_fmu_state(&longer).is_err());
 
         // Overwrite an existing snapshot, free, stale handles.

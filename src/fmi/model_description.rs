@@ -30,6 +30,14 @@ pub(super) fn used_units() -> Vec<&'static Unit> {
         .collect()
 }
 
+/// `author` of the model description.
+pub const AUTHOR: &str = "agglomerate_fmu maintainers";
+
+/// `generationDateAndTime`: the date of this interface version, fixed (not the build time)
+/// so that the committed XML and the GUID do not change with every build. Update it when the
+/// interface changes and the XML is regenerated.
+pub const GENERATION_DATE_AND_TIME: &str = "2026-12-15T00:00:00Z";
+
 const GUID_PLACEHOLDER: &str = "{00000000-0000-0000-0000-000000000000}";
 
 fn render_model_description(guid: &str) -> String {
@@ -54,8 +62,16 @@ fn render_model_description(guid: &str) -> String {
     );
     let _ = writeln!(x, r#"  version="{version}""#);
     let _ = writeln!(x, r#"  generationTool="agglomerate_fmu {version}""#);
-    let _ = writeln!(x, r#"  variableNamingConvention="flat""#);
-    let _ = writeln!(x, r#"  numberOfEventIndicators="0">"#);
+    let _ = writeln!(x, r#"  author="{}""#, escape_xml(AUTHOR));
+    let _ = writeln!(
+        x,
+        r#"  license="{}""#,
+        escape_xml(env!("CARGO_PKG_LICENSE"))
+    );
+    let _ = writeln!(x, r#"  generationDateAndTime="{GENERATION_DATE_AND_TIME}""#);
+    // No numberOfEventIndicators: a Model Exchange attribute, and this FMU is Co-Simulation
+    // only.
+    let _ = writeln!(x, r#"  variableNamingConvention="flat">"#);
     let _ = writeln!(x, "  <CoSimulation");
     let _ = writeln!(x, r#"    modelIdentifier="{MODEL_IDENTIFIER}""#);
     let _ = writeln!(x, r#"    needsExecutionTool="false""#);
@@ -125,11 +141,6 @@ fn render_model_description(guid: &str) -> String {
         let _ = writeln!(x, "    </ScalarVariable>");
     }
     let _ = writeln!(x, "  </ModelVariables>");
-    let inputs: Vec<String> = VARIABLES
-        .iter()
-        .filter(|v| v.causality == Causality::Input)
-        .map(|v| v.index().to_string())
-        .collect();
     let parameters: Vec<String> = VARIABLES
         .iter()
         .filter(|v| v.causality == Causality::Parameter && v.affects_outputs())
@@ -141,15 +152,15 @@ fn render_model_description(guid: &str) -> String {
         .collect();
     let _ = writeln!(x, "  <ModelStructure>");
     let _ = writeln!(x, "    <Outputs>");
-    // During stepping every output depends on the input: the platen reaches the value set
-    // for a step at its end, and the forces follow it (nonlinearly: kind "dependent").
-    let kinds = vec!["dependent"; inputs.len()].join(" ");
+    // No output depends directly on the input: setting `platen_displacement` changes no
+    // output until the next fmi2DoStep has moved the platen (the outputs are those of the
+    // last communication point). An empty list declares that (FMI 2.0.4, 2.2.8), so that a
+    // host sees no algebraic loop in a feedback coupling.
     for v in &outputs {
         let _ = writeln!(
             x,
-            r#"      <Unknown index="{}" dependencies="{}" dependenciesKind="{kinds}"/>"#,
-            v.index(),
-            inputs.join(" ")
+            r#"      <Unknown index="{}" dependencies="" dependenciesKind=""/>"#,
+            v.index()
         );
     }
     let _ = writeln!(x, "    </Outputs>");
@@ -183,7 +194,13 @@ fn fnv1a64(bytes: &[u8], basis: u64) -> u64 {
 
 /// The GUID: two FNV-1a hashes of the model description (with a placeholder in place of the
 /// GUID) formatted as `{8-4-4-4-12}`. Changes whenever the interface changes.
-pub fn guid() -> String {
+/// Computed once per process (it renders the whole description).
+pub fn guid() -> &'static str {
+    static GUID: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    GUID.get_or_init(compute_guid)
+}
+
+fn compute_guid() -> String {
     let text = render_model_description(GUID_PLACEHOLDER);
     let a = fnv1a64(text.as_bytes(), 0xcbf2_9ce4_8422_2325);
     let b = fnv1a64(text.as_bytes(), a ^ 0x9e37_79b9_7f4a_7c15);
@@ -200,7 +217,7 @@ pub fn guid() -> String {
 
 /// The complete `modelDescription.xml`.
 pub fn model_description_xml() -> String {
-    render_model_description(&guid())
+    render_model_description(guid())
 }
 
 #[cfg(test)]
@@ -249,14 +266,67 @@ mod tests {
             .iter()
             .filter(|v| v.causality == Causality::Output)
         {
-            let tag = format!(
-                r#"<Unknown index="{}" dependencies="1" dependenciesKind="dependent"/>"#,
-                v.index()
-            );
+            let tag = format!(r#"<Unknown index="{}""#, v.index());
             assert!(xml.contains(&tag), "{}", v.name);
         }
         for u in used_units() {
             assert!(xml.contains(&format!(r#"<Unit name="{}">"#, u.name)));
         }
+    }
+
+    #[test]
+    fn outputs_do_not_depend_directly_on_the_input() {
+        // FMI 2.0.4, 2.2.8: dependencies="" = the output depends on no input directly.
+        let xml = model_description_xml();
+        let doc = roxmltree::Document::parse(&xml).unwrap();
+        let outputs = doc
+            .descendants()
+            .find(|n| n.has_tag_name("Outputs"))
+            .unwrap();
+        let unknowns: Vec<_> = outputs
+            .children()
+            .filter(|n| n.has_tag_name("Unknown"))
+            .collect();
+        let n_outputs = VARIABLES
+            .iter()
+            .filter(|v| v.causality == Causality::Output)
+            .count();
+        assert_eq!(unknowns.len(), n_outputs);
+        for u in unknowns {
+            assert_eq!(u.attribute("dependencies"), Some(""), "{u:?}");
+            assert_eq!(u.attribute("dependenciesKind"), Some(""), "{u:?}");
+        }
+    }
+
+    #[test]
+    fn header_attributes_of_a_co_simulation_fmu() {
+        let xml = model_description_xml();
+        let doc = roxmltree::Document::parse(&xml).unwrap();
+        let root = doc.root_element();
+        // A Model Exchange attribute: absent on a Co-Simulation-only FMU.
+        assert_eq!(root.attribute("numberOfEventIndicators"), None);
+        assert!(!root.children().any(|n| n.has_tag_name("ModelExchange")));
+        assert_eq!(root.attribute("author"), Some(AUTHOR));
+        assert_eq!(root.attribute("license"), Some("MIT OR Apache-2.0"));
+        // xs:dateTime, UTC: YYYY-MM-DDThh:mm:ssZ.
+        let date = root.attribute("generationDateAndTime").unwrap();
+        let b = date.as_bytes();
+        assert_eq!(b.len(), 20, "{date}");
+        for (k, &c) in b.iter().enumerate() {
+            match k {
+                4 | 7 => assert_eq!(c, b'-'),
+                10 => assert_eq!(c, b'T'),
+                13 | 16 => assert_eq!(c, b':'),
+                19 => assert_eq!(c, b'Z'),
+                _ => assert!(c.is_ascii_digit(), "{date}"),
+            }
+        }
+    }
+
+    #[test]
+    fn guid_is_computed_once() {
+        // The same allocation every time: rendered once per process, not per call.
+        assert!(std::ptr::eq(guid(), guid()));
+        assert_eq!(guid(), compute_guid());
     }
 }

@@ -4,6 +4,7 @@
 
 use super::instance::{FmiError, FmiFunction, FmiResult, Instance, ModelState, State};
 use super::logging::Status;
+use super::values::MAX_THREADS;
 use super::variables;
 
 /// An FMU state created by `fmi2GetFMUstate` or `fmi2DeSerializeFMUstate`.
@@ -59,26 +60,18 @@ impl Instance {
         })
     }
 
-    /// `fmi2SetFMUstate`: restores a snapshot (also out of the Error state). A snapshot whose
-    /// `structure` differs from the instance's current `structure` parameter is refused, so
-    /// that a state file of another agglomerate cannot silently replace the configured one.
+    /// `fmi2SetFMUstate`: restores a snapshot (also out of the Error state). A snapshot
+    /// carries its parameters, `structure` included, so it is restored whatever the
+    /// instance's current parameters are (they are replaced by the snapshot's).
     pub fn set_fmu_state(&mut self, handle: usize) -> FmiResult<()> {
         self.call(FmiFunction::SetFMUstate, |s| {
             let snapshot = s.state_mut(handle)?.model.clone();
-            if snapshot.structure != s.model.structure {
-                return Err(FmiError::refused(format!(
-                    "the FMU state {handle:#x} was saved with structure = \"{}\", this instance \
-                     has structure = \"{}\": a state of another structure is refused (set the \
-                     structure parameter to the state's before restoring it)",
-                    snapshot.structure, s.model.structure
-                )));
-            }
             s.model = snapshot;
             s.log(
                 Status::Ok,
                 format!(
-                    "FMU state restored: t = {} s, state {:?}",
-                    s.model.time_s, s.model.state
+                    "FMU state restored: t = {} s, state {:?}, structure \"{}\"",
+                    s.model.time_s, s.model.state, s.model.structure
                 ),
             );
             Ok(())
@@ -108,8 +101,9 @@ impl Instance {
         })
     }
 
-    /// `fmi2SerializeFMUstate`: writes the serialized state into `out`, whose length must be
-    /// the size reported by [`Self::serialized_fmu_state_size`].
+    /// `fmi2SerializeFMUstate`: writes the serialized state into `out`, which must hold at
+    /// least the size reported by [`Self::serialized_fmu_state_size`] (a longer buffer is
+    /// zero-filled after the state).
     pub fn serialize_fmu_state(&mut self, handle: usize, out: &mut [u8]) -> FmiResult<()> {
         self.call(FmiFunction::SerializeFMUstate, |s| {
             let snap = s.state_mut(handle)?;
@@ -117,7 +111,7 @@ impl Instance {
                 snap.serialized = Some(encode_state(&snap.model)?);
             }
             let bytes = snap.serialized.as_ref().expect("just encoded");
-            if bytes.len() != out.len() {
+            if out.len() < bytes.len() {
                 return Err(FmiError::refused(format!(
                     "buffer of {} bytes given, the serialized FMU state has {} bytes \
                      (fmi2SerializedFMUstateSize)",
@@ -125,7 +119,11 @@ impl Instance {
                     bytes.len()
                 )));
             }
-            out.copy_from_slice(bytes);
+            // A larger buffer is accepted; the rest is zero-filled, which
+            // fmi2DeSerializeFMUstate accepts as padding.
+            let (head, tail) = out.split_at_mut(bytes.len());
+            head.copy_from_slice(bytes);
+            tail.fill(0);
             Ok(())
         })
     }
@@ -159,7 +157,7 @@ pub(super) fn encode_state(model: &ModelState) -> FmiResult<Vec<u8>> {
     let mut out = Vec::with_capacity(payload.len() + 96);
     out.extend_from_slice(STATE_MAGIC);
     out.extend_from_slice(&STATE_FORMAT_VERSION.to_le_bytes());
-    for text in [guid.as_str(), version] {
+    for text in [guid, version] {
         out.extend_from_slice(&(text.len() as u16).to_le_bytes());
         out.extend_from_slice(text.as_bytes());
     }
@@ -235,9 +233,11 @@ pub(super) fn decode_state(bytes: &[u8]) -> Result<ModelState, String> {
     let sum = r.u64("checksum")?;
     let len = usize::try_from(len).map_err(|_| "payload length too large".to_string())?;
     let payload = r.take(len, "payload")?;
-    if !r.bytes.is_empty() {
+    // A host may pass a larger buffer than fmi2SerializedFMUstateSize asked for;
+    // fmi2SerializeFMUstate zero-fills the rest, so only zero padding may follow.
+    if let Some(k) = r.bytes.iter().position(|&b| b != 0) {
         return Err(format!(
-            "{} unexpected bytes after the serialized FMU state",
+            "unexpected non-zero byte {k} after the serialized FMU state ({} bytes follow it)",
             r.bytes.len()
         ));
     }
@@ -249,8 +249,104 @@ pub(super) fn decode_state(bytes: &[u8]) -> Result<ModelState, String> {
     if !rest.is_empty() {
         return Err("the serialized FMU state is corrupt (trailing payload bytes)".into());
     }
-    if model.state == State::Fatal {
-        return Err("the serialized FMU state is in the Fatal state".into());
-    }
+    check_model_state(&model)
+        .map_err(|e| format!("the serialized FMU state is inconsistent: {e}"))?;
     Ok(model)
+}
+
+/// The invariants of a decoded state, checked before it can be restored: a state machine
+/// state other than Fatal, valid parameters and inputs, a world (consistent in itself) in
+/// every state after initialization.
+fn check_model_state(model: &ModelState) -> Result<(), String> {
+    if model.state == State::Fatal {
+        return Err("it is in the Fatal state".into());
+    }
+    model.params.validate().map_err(|e| e.to_string())?;
+    let u = model.platen_displacement_m;
+    if !(u.is_finite() && u >= 0.0) {
+        return Err(format!(
+            "platen_displacement = {u} m is not finite and >= 0"
+        ));
+    }
+    if let Some(d) = model.input_derivatives {
+        if !(d.velocity_m_s.is_finite() && d.acceleration_m_s2.is_finite()) {
+            return Err("the input derivatives are not finite".into());
+        }
+    }
+    if !model.time_s.is_finite() || model.stop_time_s.is_some_and(|t| !t.is_finite()) {
+        return Err("the time or stop time is not finite".into());
+    }
+    let settings = &model.settings;
+    if settings.threads > MAX_THREADS as u32 {
+        return Err(format!(
+            "threads = {} is above {MAX_THREADS}",
+            settings.threads
+        ));
+    }
+    if !(settings.vtk_interval_s.is_finite() && settings.vtk_interval_s >= 0.0) {
+        return Err("vtk_interval is not finite and >= 0".into());
+    }
+    match (&model.world, model.state) {
+        (Some(world), _) => world.check_consistency()?,
+        (None, State::StepComplete | State::Terminated) => {
+            return Err(format!("no world in state {:?}", model.state))
+        }
+        (None, _) => {}
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{Params, World};
+    use crate::structure::StructureKind;
+
+    fn doublet_state() -> ModelState {
+        let params = Params::default();
+        let structure = StructureKind::parse("doublet", None)
+            .unwrap()
+            .build(&params)
+            .unwrap();
+        let mut m = ModelState::new();
+        m.structure = "doublet".into();
+        m.world = Some(World::new(&params, &structure).unwrap());
+        m.state = State::StepComplete;
+        m
+    }
+
+    #[test]
+    fn a_consistent_state_round_trips() {
+        let m = doublet_state();
+        let back = decode_state(&encode_state(&m).unwrap()).unwrap();
+        assert_eq!(back.state, State::StepComplete);
+        assert_eq!(back.structure, "doublet");
+    }
+
+    #[test]
+    fn inconsistent_states_are_refused_before_use() {
+        type Spoil = fn(&mut ModelState);
+        let cases: [(&str, Spoil); 6] = [
+            ("Fatal", |m| m.state = State::Fatal),
+            ("platen_displacement", |m| m.platen_displacement_m = -1.0),
+            ("no world", |m| m.world = None),
+            ("threads", |m| m.settings.threads = 5000),
+            ("particle_radius", |m| m.params.particle_radius_m = -1.0),
+            ("input derivatives", |m| {
+                m.input_derivatives = Some(super::super::instance::InputDerivatives {
+                    velocity_m_s: f64::NAN,
+                    acceleration_m_s2: 0.0,
+                })
+            }),
+        ];
+        for (what, spoil) in cases {
+            let mut m = doublet_state();
+            spoil(&mut m);
+            let e = decode_state(&encode_state(&m).unwrap()).unwrap_err();
+            assert!(
+                e.contains("inconsistent") && e.contains(what),
+                "{what}: {e}"
+            );
+        }
+    }
 }

@@ -7,8 +7,8 @@ use super::logging::Status;
 
 /// The states of the FMI 2.0 Co-Simulation state machine that this FMU can be in (it never
 /// runs steps asynchronously, so stepInProgress / stepCanceled do not occur. A step refused
-/// with `fmi2Discard` (a platen command above `max_platen_speed`) changes nothing and leaves
-/// the instance in StepComplete, so that the master can retry with another input).
+/// with `fmi2Error` before it started (a platen command above `max_platen_speed`, an invalid
+/// step size) changes nothing and leaves the instance in StepComplete).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum State {
     /// After `fmi2Instantiate` or `fmi2Reset`.

@@ -13,8 +13,11 @@ pub fn percent_decode(s: &str) -> Result<Vec<u8>, String> {
     let mut k = 0;
     while k < bytes.len() {
         if bytes[k] == b'%' {
+            // Exactly two hex digits (RFC 3986, 2.1): `from_str_radix` alone would take a
+            // sign, so that `%+1` decoded to 0x01.
             let hex = bytes
                 .get(k + 1..k + 3)
+                .filter(|h| h.iter().all(u8::is_ascii_hexdigit))
                 .and_then(|h| std::str::from_utf8(h).ok())
                 .and_then(|h| u8::from_str_radix(h, 16).ok())
                 .ok_or_else(|| format!("invalid percent escape at byte {k} of `{s}`"))?;
@@ -125,6 +128,10 @@ mod tests {
 
     #[test]
     fn refused() {
+        for bad in ["%+1", "%-1", "a%+fb", "%1", "%", "%g0", "% 1"] {
+            assert!(percent_decode(bad).is_err(), "{bad}");
+        }
+        assert_eq!(percent_decode("%2b%2B").unwrap(), b"++");
         assert!(file_uri_to_path("http://x/y").is_err());
         assert!(file_uri_to_path("file://server/share").is_err());
         assert!(file_uri_to_path("file:///a%2").is_err());

@@ -705,7 +705,7 @@ pub static VARIABLES: &[Variable] = &[
         "max_platen_speed",
         max_platen_speed_m_s,
         "m/s",
-        "Largest accepted platen speed within a communication step; a faster command (a sudden jump of platen_displacement) is refused with fmi2Discard and nothing moves"
+        "Largest accepted platen speed within a communication step; a faster command (a sudden jump of platen_displacement) is refused with fmi2Error (not fmi2Discard: no shorter step can meet a speed limit) and nothing moves"
     ),
     // --- export and execution settings (not model parameters: they do not change results) ---
     Variable {

@@ -15,9 +15,14 @@ pub enum PlatenPath {
         /// Displacement at the end of the step (m).
         displacement_m: f64,
     },
-    /// Second-order Taylor path u(tau) = u + v tau + a tau^2 / 2 (FMI input derivatives).
+    /// Second-order Taylor path of the FMI input derivatives, made continuous: the host's
+    /// polynomial p(tau) = u + v tau + a tau^2 / 2 (u = the input set for the start of the
+    /// step) plus the offset between the platen's current displacement u0 and u, fading out
+    /// linearly over the step: u(tau) = p(tau) + (u0 - u)(1 - tau / D). It starts where the
+    /// platen is (no jump when the host's u differs from u0) and ends at p(D), where the
+    /// host expects the input at the end of the step.
     Taylor {
-        /// Displacement at tau = 0 (m).
+        /// The host's displacement at tau = 0, u (m).
         displacement_m: f64,
         /// First derivative (m/s).
         velocity_m_s: f64,
@@ -44,11 +49,31 @@ impl PlatenPath {
                 displacement_m,
                 velocity_m_s,
                 acceleration_m_s2,
-            } => (
-                displacement_m + velocity_m_s * tau_s + 0.5 * acceleration_m_s2 * tau_s * tau_s,
-                velocity_m_s + acceleration_m_s2 * tau_s,
-            ),
+            } => {
+                let offset = u0_m - displacement_m;
+                let taylor = |tau: f64| {
+                    displacement_m + velocity_m_s * tau + 0.5 * acceleration_m_s2 * tau * tau
+                };
+                let u = if tau_s >= duration_s {
+                    taylor(duration_s)
+                } else {
+                    taylor(tau_s) + offset * (1.0 - tau_s / duration_s)
+                };
+                (
+                    u,
+                    velocity_m_s + acceleration_m_s2 * tau_s - offset / duration_s,
+                )
+            }
         }
+    }
+
+    /// The largest platen speed |du/dtau| anywhere on the path over a step of `duration_s`
+    /// from `u0_m` (m/s). Both paths have a speed linear in tau (constant for the ramp), so
+    /// its largest magnitude is at one of the two ends.
+    pub fn max_speed_m_s(&self, u0_m: f64, duration_s: f64) -> f64 {
+        let (_, v0) = self.at(u0_m, 0.0, duration_s);
+        let (_, v1) = self.at(u0_m, duration_s, duration_s);
+        v0.abs().max(v1.abs())
     }
 
     /// The displacement at the end of a step of `duration_s` (m).
@@ -130,7 +155,71 @@ mod tests {
             velocity_m_s: 2e-3,
             acceleration_m_s2: 4e-3,
         };
-        let (u, v) = t.at(0.0, 0.5, 1.0);
+        // The platen where the host says it is (u0 = u): the plain Taylor polynomial.
+        let (u, v) = t.at(1e-3, 0.5, 1.0);
         assert!((u - (1e-3 + 1e-3 + 0.5e-3)).abs() < 1e-15 && (v - 4e-3).abs() < 1e-15);
+    }
+
+    /// A Taylor path (u = 22 um, v = 3 mm/s, a = -4 m/s^2) from a platen at u0 = 20 um,
+    /// over D = 1 ms.
+    fn probe() -> (PlatenPath, f64, f64) {
+        let p = PlatenPath::Taylor {
+            displacement_m: 22e-6,
+            velocity_m_s: 3e-3,
+            acceleration_m_s2: -4.0,
+        };
+        (p, 20e-6, 1e-3)
+    }
+
+    #[test]
+    fn taylor_path_is_continuous_from_the_current_position() {
+        let (p, u0, d) = probe();
+        // Starts where the platen is, not at the host's 22 um.
+        assert_eq!(p.at(u0, 0.0, d).0, u0);
+        // Ends at the host's polynomial: 22e-6 + 3e-3 * 1e-3 - 0.5 * 4 * 1e-6 = 23e-6 m.
+        assert!((p.end(u0, d) - 23e-6).abs() < 1e-18, "{}", p.end(u0, d));
+        // Continuous everywhere: a sub-step of 1/1000 of the step moves it by at most
+        // max speed x sub-step (mean value theorem), with 1e-15 m of round-off.
+        let vmax = p.max_speed_m_s(u0, d);
+        let n = 1000;
+        for k in 0..n {
+            let (a, b) = (k as f64 * d / n as f64, (k + 1) as f64 * d / n as f64);
+            let du = (p.at(u0, b, d).0 - p.at(u0, a, d).0).abs();
+            assert!(du <= vmax * (b - a) + 1e-15, "sub-step {k}: {du:e} m");
+        }
+    }
+
+    #[test]
+    fn taylor_velocity_is_the_derivative_of_the_path() {
+        let (p, u0, d) = probe();
+        // Closed form: v(tau) = 3e-3 - 4 tau - (20e-6 - 22e-6) / 1e-3 = 5e-3 - 4 tau (m/s).
+        for tau in [0.0, 0.25e-3, 0.5e-3, 1e-3] {
+            assert!((p.at(u0, tau, d).1 - (5e-3 - 4.0 * tau)).abs() < 1e-15);
+        }
+        // Central difference of u at tau = 0.4 ms, step 1 us: exact for a quadratic up to
+        // round-off (1e-20 m / 2e-6 s = 5e-15 m/s).
+        let (t, e) = (0.4e-3, 1e-6);
+        let fd = (p.at(u0, t + e, d).0 - p.at(u0, t - e, d).0) / (2.0 * e);
+        assert!((fd - (5e-3 - 4.0 * t)).abs() < 1e-9, "{fd}");
+    }
+
+    #[test]
+    fn max_speed_covers_the_whole_path() {
+        // v(tau) = 5e-3 - 4 tau: 5e-3 m/s at the start, |5e-3 - 4e-3| = 1e-3 m/s at the end.
+        let (p, u0, d) = probe();
+        assert!((p.max_speed_m_s(u0, d) - 5e-3).abs() < 1e-15);
+        // A path whose mean and end speeds are small but that reverses: v = 0.3 m/s at the
+        // start, -0.3 m/s at the end (a = -600 m/s^2 over 1 ms), mean 0.
+        let r = PlatenPath::Taylor {
+            displacement_m: 0.0,
+            velocity_m_s: 0.3,
+            acceleration_m_s2: -600.0,
+        };
+        assert!((r.max_speed_m_s(0.0, 1e-3) - 0.3).abs() < 1e-12);
+        // A ramp: its constant speed, (1e-3 - 0.5e-3) / 0.1 = 5e-3 m/s.
+        let l = PlatenPath::LinearTo {
+            displacement_m: 1e-3,
+        };
+        assert!((l.max_speed_m_s(0.5e-3, 0.1) - 5e-3).abs() < 1e-15);
     }
 }

@@ -462,15 +462,9 @@ impl World {
                 reason: "must be >= 0 (the platen cannot rise above its first-touch position)",
             });
         }
-        // Fastest platen speed along the path: the mean speed of the step and, for a Taylor
-        // path, the speed at both ends (the speed is linear in time).
-        let speed = [
-            (u_end - u0).abs() / duration_s,
-            path.at(u0, 0.0, duration_s).1.abs(),
-            path.at(u0, duration_s, duration_s).1.abs(),
-        ]
-        .into_iter()
-        .fold(0.0, f64::max);
+        // Fastest platen speed anywhere along the path (the mean speed of the step is one of
+        // the values it takes).
+        let speed = path.max_speed_m_s(u0, duration_s);
         let limit = self.params.max_platen_speed_m_s;
         if speed > limit {
             return Err(ModelError::PlatenTooFast {
@@ -913,6 +907,84 @@ impl World {
             .sum()
     }
 
+    /// Checks the invariants a deserialized world must satisfy before it is stepped: valid
+    /// parameters, one entry per particle in every per-particle array, one per bond in every
+    /// per-bond array, bond and neighbour indices in range, finite positive time step and
+    /// finite time. Returns the first violation.
+    pub fn check_consistency(&self) -> Result<(), String> {
+        self.params.validate().map_err(|e| e.to_string())?;
+        let p = &self.particles;
+        let n = p.position_m.len();
+        let per_particle = [
+            ("initial positions", p.initial_position_m.len()),
+            ("velocities", p.velocity_m_s.len()),
+            ("orientations", p.orientation.len()),
+            ("angular velocities", p.angular_velocity_rad_s.len()),
+            ("radii", p.radius_m.len()),
+            ("masses", p.mass_kg.len()),
+            ("forces", p.force_n.len()),
+            ("torques", p.torque_n_m.len()),
+            ("external forces", p.external_force_n.len()),
+            ("external torques", p.external_torque_n_m.len()),
+            ("constraints", p.constraint.len()),
+            (
+                "bottom platen histories",
+                self.platens.bottom_history_m.len(),
+            ),
+            ("top platen histories", self.platens.top_history_m.len()),
+        ];
+        for (what, len) in per_particle {
+            if len != n {
+                return Err(format!("{len} {what} for {n} particles"));
+            }
+        }
+        let b = &self.bonds;
+        let m = b.ends.len();
+        let per_bond = [
+            ("sections", b.section.len()),
+            ("coefficients", b.coefficients.len()),
+            ("attachments at i", b.attach_i.len()),
+            ("attachments at j", b.attach_j.len()),
+            ("compressive strengths", b.compressive_strength_pa.len()),
+            ("tensile strengths", b.tensile_strength_pa.len()),
+            ("shear strengths", b.shear_strength_pa.len()),
+            ("intact flags", b.intact.len()),
+            ("loads", b.loads.len()),
+            ("current lengths", b.current_length_m.len()),
+        ];
+        for (what, len) in per_bond {
+            if len != m {
+                return Err(format!("{len} bond {what} for {m} bonds"));
+            }
+        }
+        let in_range = |&(i, j): &(u32, u32)| i != j && (i as usize) < n && (j as usize) < n;
+        if let Some((i, j)) = b.ends.iter().find(|e| !in_range(e)) {
+            return Err(format!(
+                "bond ({i}, {j}) is not a pair of the {n} particles"
+            ));
+        }
+        let nb = &self.neighbors;
+        if let Some((i, j)) = nb.pairs.iter().find(|e| !in_range(e)) {
+            return Err(format!(
+                "neighbour pair ({i}, {j}) is not a pair of the {n} particles"
+            ));
+        }
+        if nb.history_m.len() != nb.pairs.len() {
+            return Err(format!(
+                "{} contact histories for {} neighbour pairs",
+                nb.history_m.len(),
+                nb.pairs.len()
+            ));
+        }
+        if !(self.dt_s.is_finite() && self.dt_s > 0.0) {
+            return Err(format!("time step {} s is not finite and > 0", self.dt_s));
+        }
+        if !self.time_s.is_finite() {
+            return Err(format!("time {} s is not finite", self.time_s));
+        }
+        Ok(())
+    }
+
     /// The warnings raised since the last call (structure checks when the world was built,
     /// model-range checks while stepping), oldest first; the caller shows them to the user.
     pub fn take_warnings(&mut self) -> Vec<String> {
@@ -956,5 +1028,40 @@ impl World {
             p.angular_velocity_rad_s[i] = rotation * p.angular_velocity_rad_s[i];
         }
         self.compute_forces(0.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn check_consistency_finds_mismatched_arrays_and_indices() {
+        let params = Params::default();
+        let structure = crate::structure::StructureKind::parse("doublet", None)
+            .unwrap()
+            .build(&params)
+            .unwrap();
+        let world = World::new(&params, &structure).unwrap();
+        assert_eq!(world.check_consistency(), Ok(()));
+        let mut w = world.clone();
+        w.particles.radius_m.pop();
+        assert!(w.check_consistency().unwrap_err().contains("radii"));
+        let mut w = world.clone();
+        w.bonds.ends[0] = (0, 7);
+        assert!(w.check_consistency().unwrap_err().contains("bond (0, 7)"));
+        let mut w = world.clone();
+        w.bonds.intact.push(true);
+        assert!(w.check_consistency().unwrap_err().contains("intact"));
+        let mut w = world.clone();
+        w.neighbors.pairs.push((1, 1));
+        w.neighbors.history_m.push(Vector3::zeros());
+        assert!(w
+            .check_consistency()
+            .unwrap_err()
+            .contains("neighbour pair"));
+        let mut w = world;
+        w.dt_s = 0.0;
+        assert!(w.check_consistency().unwrap_err().contains("time step"));
     }
 }

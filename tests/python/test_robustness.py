@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from fmu_helpers import INPUT, REPO_ROOT
-from robustness_helpers import DISCARD, ERROR, OK, LoggedSlave
+from robustness_helpers import ERROR, OK, LoggedSlave
 
 H = 1e-3
 
@@ -362,23 +362,24 @@ def test_many_coincident_particles_are_refused_without_exhausting_memory(fmu_pat
 # ---------------------------------------------------------------------------------------
 
 
-def test_sudden_jump_is_discarded_and_a_smaller_step_passes(fmu_path):
+def test_sudden_jump_is_refused_and_a_slower_command_passes(fmu_path):
     s = LoggedSlave(fmu_path)
     try:
         s.initialize(structure="cubic_tetrahedral")
         s.ramp(5, speed=2e-3)
         before = s.snapshot()
         t = s.last_successful_time()
-        # 1 mm in 1 ms is 1 m/s, above max_platen_speed = 0.5 m/s: fmi2Discard, no change.
+        # 1 mm in 1 ms is 1 m/s, above max_platen_speed = 0.5 m/s: fmi2Error (not
+        # fmi2Discard, which hosts retry with shorter steps forever), no change.
         jump = 1e-5 + 1e-3
         s.fmu.setReal([s.vr(INPUT)], [jump])
         s.expect_failure(
             lambda: s.fmu.doStep(currentCommunicationPoint=t, communicationStepSize=H),
-            DISCARD,
+            ERROR,
             "platen_displacement",
             "max_platen_speed",
         )
-        assert s.messages[-1][1] == "logStatusWarning"
+        assert s.messages[-1][1] == "logStatusError"
         assert s.snapshot() == before
         assert s.last_successful_time() == t
         # The retry: the same target over a longer step (0.4 m/s) passes.
@@ -392,14 +393,14 @@ def test_sudden_jump_is_discarded_and_a_smaller_step_passes(fmu_path):
         for _ in range(3):
             s.step(H, jump)  # hold
             s.assert_finite()
-        # Input derivatives that fast are discarded too (they stay set: a refused step
+        # Input derivatives that fast are refused too (they stay set: a refused step
         # changes nothing), and slower ones pass.
         u = s.get("applied_displacement")
         s.fmu.setReal([s.vr(INPUT)], [u])
         s.fmu.setRealInputDerivatives([s.vr(INPUT)], [1], [2.0])
         s.expect_failure(
             lambda: s.fmu.doStep(currentCommunicationPoint=s.time, communicationStepSize=H),
-            DISCARD,
+            ERROR,
             "max_platen_speed",
         )
         s.fmu.setRealInputDerivatives([s.vr(INPUT)], [1], [2e-3])

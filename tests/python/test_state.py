@@ -4,8 +4,9 @@
 - save at 0.3 mm, run on to 0.6 mm, restore, run again: identical outputs at every step;
 - serialize in this process, restore in a child process: identical outputs;
 - truncated, corrupt and random buffers are refused with fmi2Error and a reason;
-- a state of another structure is refused by fmi2SetFMUstate (the serialized state records
-  the structure; the instance's `structure` parameter must be the same);
+- a state saved with another structure is restored with it (a state carries its parameters,
+  `structure` included), whatever the instance was configured with;
+- a serialized state fits into a larger buffer;
 - run, fmi2Reset, run gives identical results;
 - two instances in one process, stepped alternately, match two single runs.
 """
@@ -69,7 +70,6 @@ CHILD = textwrap.dedent(
     from robustness_helpers import LoggedSlave
     fmu_path, state_file, steps = sys.argv[1], sys.argv[2], int(sys.argv[3])
     s = LoggedSlave(fmu_path)
-    s.set(structure="cubic_tetrahedral")  # a state of another structure is refused
     state = s.fmu.deSerializeFMUstate(open(state_file, "rb").read())
     s.fmu.setFMUstate(state)
     s.time = s.last_successful_time()
@@ -123,7 +123,7 @@ def test_bad_buffers_are_refused(cubic):
         (blob[: len(blob) // 2], "truncated"),
         (blob[:20], "truncated"),
         (blob[:-1], "truncated"),
-        (blob + b"\0", "unexpected bytes"),
+        (blob + b"\0\x01", "non-zero byte"),  # zero padding is accepted, not data
         (bytes(flipped), "corrupt"),
         (bytes(header_flip), "format"),
         (os.urandom(len(blob)), "bad magic"),
@@ -146,7 +146,7 @@ def test_bad_buffers_are_refused(cubic):
     s.fmu.freeFMUstate(state)
 
 
-def test_a_state_of_another_structure_is_refused(fmu_path):
+def test_a_state_of_another_structure_brings_its_structure(fmu_path):
     doublet = LoggedSlave(fmu_path)
     cubic = LoggedSlave(fmu_path)
     try:
@@ -155,28 +155,49 @@ def test_a_state_of_another_structure_is_refused(fmu_path):
         blob = doublet.fmu.serializeFMUstate(doublet.fmu.getFMUstate())
         cubic.initialize(structure="cubic_tetrahedral")
         cubic.ramp(2, speed=SPEED)
-        before = cubic.snapshot()
-        state = cubic.fmu.deSerializeFMUstate(blob)  # a buffer of this FMU: accepted
-        cubic.expect_failure(
-            lambda: cubic.fmu.setFMUstate(state),
-            ERROR,
-            'structure = "doublet"',
-            'structure = "cubic_tetrahedral"',
+        state = cubic.fmu.deSerializeFMUstate(blob)
+        cubic.fmu.setFMUstate(state)
+        cubic.time = cubic.last_successful_time()
+        # The state's parameters replace the instance's, structure included.
+        assert cubic.get("structure") == "doublet"
+        assert cubic.snapshot() == doublet.snapshot()
+        assert cubic.ramp(3, speed=SPEED, record=True) == doublet.ramp(
+            3, speed=SPEED, record=True
         )
-        assert cubic.snapshot() == before
-        cubic.ramp(2, speed=SPEED)
-        cubic.assert_finite()
-        # An instance with the same structure parameter takes it.
+        # The same into a fresh instance that was never configured.
         other = LoggedSlave(fmu_path)
         try:
-            other.set(structure="doublet")
             other.fmu.setFMUstate(other.fmu.deSerializeFMUstate(blob))
-            assert other.snapshot() == doublet.snapshot()
+            assert other.get("structure") == "doublet"
         finally:
             other.close()
     finally:
         doublet.close()
         cubic.close()
+
+
+def test_a_larger_buffer_takes_the_state(cubic):
+    """fmi2SerializeFMUstate into a buffer larger than fmi2SerializedFMUstateSize: accepted,
+    the state first, zeros after it; the whole buffer deserializes."""
+    import ctypes
+
+    s = cubic
+    s.ramp(3, speed=SPEED)
+    state = s.fmu.getFMUstate()
+    exact = s.fmu.serializeFMUstate(state)
+    n = len(exact)
+    buf = ctypes.create_string_buffer(b"\xab" * (n + 64), n + 64)
+    status = s.fmu.dll.fmi2SerializeFMUstate(
+        s.fmu.component, state, buf, ctypes.c_size_t(n + 64)
+    )
+    assert status == 0  # fmi2OK
+    data = buf.raw
+    assert data[:n] == bytes(exact)
+    assert data[n:] == bytes(64)
+    restored = s.fmu.deSerializeFMUstate(data)
+    s.fmu.setFMUstate(restored)
+    s.fmu.freeFMUstate(restored)
+    s.fmu.freeFMUstate(state)
 
 
 def run_cubic(s, steps=20):
