@@ -4,8 +4,8 @@
 #   binaries/linux64/AgglomerateCompression.so
 #   resources/  built-in structures as CSV + README.txt
 #   documentation/index.html
-# Needs: the Rust toolchain, libclang (bindgen of fmi-sys: apt-get install -y libclang-dev),
-# python3 and zip. Honours CARGO_TARGET_DIR. Prints the path of the .fmu at the end.
+# Needs: the Rust toolchain, python3 and zip (the harness, not built here, needs libclang for
+# the bindgen of fmi-sys). Honours CARGO_TARGET_DIR. Prints the path of the .fmu at the end.
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -62,7 +62,32 @@ if missing:
 lib.fmi2GetVersion.restype = ctypes.c_char_p
 lib.fmi2GetTypesPlatform.restype = ctypes.c_char_p
 assert lib.fmi2GetVersion() == b"2.0" and lib.fmi2GetTypesPlatform() == b"default"
-print("all 34 fmi2 functions exported")
+
+# Nothing else: the defined global symbols of the ELF dynamic symbol table (.dynsym), read
+# with the standard library only (no binutils on a fresh machine).
+import struct
+data = open(sys.argv[1], "rb").read()
+assert data[:4] == b"\x7fELF" and data[4] == 2 and data[5] == 1, "not a 64-bit little-endian ELF"
+shoff, = struct.unpack_from("<Q", data, 0x28)
+shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
+sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + k * shentsize) for k in range(shnum)]
+SHT_DYNSYM = 11
+exported = set()
+for _name, kind, _flags, _addr, off, size, link, _info, _align, entsize in sections:
+    if kind != SHT_DYNSYM:
+        continue
+    strtab = sections[link]
+    for k in range(size // entsize):
+        st_name, st_info, st_other, st_shndx = struct.unpack_from("<IBBH", data, off + k * entsize)
+        binding, visibility = st_info >> 4, st_other & 3
+        # Defined (section index not UND), GLOBAL or WEAK, default visibility.
+        if st_shndx != 0 and binding in (1, 2) and visibility == 0:
+            start = strtab[4] + st_name
+            exported.add(data[start:data.index(b"\0", start)].decode())
+extra = sorted(exported - {"fmi2" + n for n in names})
+if extra:
+    sys.exit(f"{len(extra)} exports besides the 34 fmi2 functions: " + ", ".join(extra[:20]))
+print(f"exactly the 34 fmi2 functions exported ({len(exported)} defined dynamic symbols)")
 PY
 
 echo "== zipping"

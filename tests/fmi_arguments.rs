@@ -13,13 +13,13 @@ mod fmi_common;
 use std::ffi::{c_char, c_void, CString};
 use std::ptr::{null, null_mut};
 
-use agglomerate_fmu::fmi::exports::*;
-use agglomerate_fmu::fmi::variables;
-use fmi_common::*;
-use fmi_sys::fmi2::{
+use agglomerate_fmu::fmi::c_types::{
     fmi2CallbackFunctions, fmi2FMUstate, fmi2StatusKind_fmi2LastSuccessfulTime,
     fmi2StatusKind_fmi2Terminated, fmi2Type_fmi2CoSimulation,
 };
+use agglomerate_fmu::fmi::exports::*;
+use agglomerate_fmu::fmi::variables;
+use fmi_common::*;
 
 /// Asserts an fmi2Error whose last log message names `what`.
 fn refused(fmu: &Fmu, status: Status, what: &str) {

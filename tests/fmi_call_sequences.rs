@@ -16,14 +16,14 @@ mod fmi_common;
 
 use std::ffi::c_char;
 
-use agglomerate_fmu::fmi::exports::*;
-use agglomerate_fmu::fmi::{FmiFunction, State};
-use fmi_common::*;
-use fmi_sys::fmi2::{
+use agglomerate_fmu::fmi::c_types::{
     fmi2FMUstate, fmi2Integer, fmi2Real, fmi2StatusKind_fmi2DoStepStatus,
     fmi2StatusKind_fmi2LastSuccessfulTime, fmi2StatusKind_fmi2PendingStatus,
     fmi2StatusKind_fmi2Terminated,
 };
+use agglomerate_fmu::fmi::exports::*;
+use agglomerate_fmu::fmi::{FmiFunction, State};
+use fmi_common::*;
 
 /// The states an instance can be brought to through the C ABI.
 const STATES: [State; 5] = [

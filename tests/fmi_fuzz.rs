@@ -22,6 +22,7 @@ use std::collections::BTreeMap;
 use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::ptr::{null, null_mut};
 
+use agglomerate_fmu::fmi::c_types::fmi2FMUstate;
 use agglomerate_fmu::fmi::exports::*;
 use agglomerate_fmu::fmi::variables::{VarType, VARIABLES};
 use agglomerate_fmu::model::Params;
@@ -30,7 +31,6 @@ use agglomerate_fmu::structure::{
     StructureKind,
 };
 use fmi_common::*;
-use fmi_sys::fmi2::fmi2FMUstate;
 use rand::{RngExt, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 

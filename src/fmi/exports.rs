@@ -17,7 +17,7 @@ use std::any::Any;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use fmi_sys::fmi2::{
+use super::c_types::{
     fmi2Boolean, fmi2Byte, fmi2CallbackFunctions, fmi2Component, fmi2FMUstate, fmi2Integer,
     fmi2Real, fmi2Status, fmi2StatusKind, fmi2StatusKind_fmi2DoStepStatus,
     fmi2StatusKind_fmi2LastSuccessfulTime, fmi2StatusKind_fmi2PendingStatus,
@@ -1054,8 +1054,9 @@ mod tests {
             unsafe extern "C" fn(*mut c_void, fmi2String, fmi2Status, fmi2String, fmi2String);
         // SAFETY: same ABI for the five fixed arguments, and the FMU never passes variadic
         // ones (see `test_logger`); test-only.
-        let logger =
-            unsafe { std::mem::transmute::<Fixed, fmi_sys::fmi2::fmi2CallbackLogger>(test_logger) };
+        let logger = unsafe {
+            std::mem::transmute::<Fixed, crate::fmi::c_types::fmi2CallbackLogger>(test_logger)
+        };
         fmi2CallbackFunctions {
             logger,
             allocateMemory: None,

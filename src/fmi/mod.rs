@@ -9,12 +9,14 @@
 //! - [`snapshot`]: the FMU state store and the serialized form of a state.
 //! - [`export_io`]: VTK series and per-bond tables written during a run.
 //! - [`logging`]: log categories, the per-instance category filter, `%` escaping.
+//! - [`c_types`]: the FMI 2.0 C types, by hand from the standard's headers.
 //! - [`uri`]: decoding of `fmuResourceLocation`.
 //! - [`resources`]: the contents of the FMU's `resources/` folder.
 //! - `exports`: the 34 `extern "C"` `fmi2*` functions; they convert C arguments, call
 //!   [`instance::Instance`] inside `catch_unwind`, and pass queued messages to the host's
 //!   logger. Nothing else in the crate is `unsafe`.
 
+pub mod c_types;
 pub mod documentation;
 pub mod export_io;
 pub mod exports;

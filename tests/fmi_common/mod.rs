@@ -7,14 +7,14 @@ use std::ffi::{c_char, c_void, CStr, CString};
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
-use agglomerate_fmu::fmi::exports::*;
-use agglomerate_fmu::fmi::variables::{self, Causality, VarType, VARIABLES};
-use fmi_sys::fmi2::{
+use agglomerate_fmu::fmi::c_types::{
     fmi2Byte, fmi2CallbackFunctions, fmi2CallbackLogger, fmi2Component, fmi2FMUstate, fmi2Status,
     fmi2StatusKind_fmi2LastSuccessfulTime, fmi2Status_fmi2Discard, fmi2Status_fmi2Error,
     fmi2Status_fmi2Fatal, fmi2Status_fmi2OK, fmi2Status_fmi2Warning, fmi2String,
     fmi2Type_fmi2CoSimulation,
 };
+use agglomerate_fmu::fmi::exports::*;
+use agglomerate_fmu::fmi::variables::{self, Causality, VarType, VARIABLES};
 
 pub type Status = fmi2Status;
 pub const OK: fmi2Status = fmi2Status_fmi2OK;
