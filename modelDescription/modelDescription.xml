@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="AgglomerateCompression"
-  guid="{488a1443-5a79-c8bb-46f8-102c7d66946a}"
+  guid="{a71bfc58-1e2f-663b-2411-7d34aac48f10}"
   description="DEM of a bonded agglomerate (rigid spheres, Timoshenko beam bonds, Hertz-Mindlin contacts) crushed between two flat platens"
   version="0.1.0"
   generationTool="agglomerate_fmu 0.1.0"
@@ -239,7 +239,7 @@
       <String start=""/>
     </ScalarVariable>
     <!-- index 50 -->
-    <ScalarVariable name="threads" valueReference="304" causality="parameter" variability="fixed" initial="exact" description="Worker threads of this instance&apos;s own thread pool for the bond force loop (0 = the process-wide rayon pool); results are bitwise identical for every value">
+    <ScalarVariable name="threads" valueReference="304" causality="parameter" variability="fixed" initial="exact" description="Worker threads of this instance&apos;s own thread pool for the bond force loop (0 = one per core); every call of the instance runs in this pool, which fmi2FreeInstance joins; results are bitwise identical for every value">
       <Integer start="0"/>
     </ScalarVariable>
   </ModelVariables>

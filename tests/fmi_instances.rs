@@ -3,7 +3,7 @@
 //! - 4 instances with different structures on 4 threads at once give, at every
 //!   communication point, bitwise the outputs of 4 single runs;
 //! - a structure big enough for the parallel bond loop (>= 2048 bonds) gives bitwise
-//!   identical outputs with `threads` = 1, 2 and 0 (the global rayon pool).
+//!   identical outputs with `threads` = 1, 2 and 0 (one thread per core).
 
 mod fmi_common;
 

@@ -168,10 +168,13 @@ pub fn documentation_html() -> String {
         h,
         "<p>Several instances can be used at once from different threads (there is no \
          global mutable state). Structures with at least 2048 bonds compute the bond forces \
-         in parallel: with <code>threads</code> = 0 on the process-wide rayon pool \
-         (<code>RAYON_NUM_THREADS</code> sets its size), with <code>threads</code> &gt; 0 on a \
-         pool of that many threads owned by the instance. The results are bitwise identical \
-         for every thread count.</p>"
+         in parallel. Every call of an instance runs in a thread pool owned by the instance: \
+         <code>threads</code> workers, or with <code>threads</code> = 0 one per core \
+         (<code>RAYON_NUM_THREADS</code> overrides the count). Nothing runs in a \
+         process-wide pool, and <code>fmi2FreeInstance</code> ends and joins the instance's \
+         threads, so that after it (and <code>dlclose</code>) the process has no thread and \
+         no mapping of the library left. The results are bitwise identical for every thread \
+         count.</p>"
     );
     let _ = writeln!(h, "<h2>Units</h2>");
     let _ = writeln!(

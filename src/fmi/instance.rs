@@ -24,11 +24,15 @@
 //! Exports (`vtk_output_dir`, `bond_csv_displacements`): the files are written at the end of
 //! `fmi2ExitInitializationMode` (VTK frame 0) and of `fmi2DoStep`; what has been written (the
 //! VTK frame list, the bond tables done) is part of the FMU state, so a restored state
-//! continues the series from where it was saved. The optional per-instance thread pool
-//! (`threads`) is not state: it is rebuilt when needed.
+//! continues the series from where it was saved.
+//!
+//! Threads: every call runs inside the instance's own thread pool ([`InstancePool`], `threads`
+//! workers, 0 = one per core), so that nothing runs in rayon's process-wide pool; the pool
+//! is not state, and dropping the instance (`fmi2FreeInstance`) joins its threads.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
@@ -36,6 +40,7 @@ use crate::model::{ModelError, Params, PlatenPath, World};
 use crate::structure::StructureKind;
 
 use super::logging::{LogCategory, LogFilter, LogRecord, Status};
+use super::pool::InstancePool;
 use super::variables::{format_real as real, DEFAULT_STRUCTURE, PLATEN_DISPLACEMENT_START_M};
 
 pub use super::export_io::{parse_displacements, CsvTarget, ExportProgress};
@@ -62,7 +67,7 @@ pub struct Settings {
     pub vtk_interval_s: f64,
     /// `bond_csv_displacements` as set.
     pub bond_csv_displacements: String,
-    /// `threads` (0 = rayon's global pool).
+    /// `threads` (0 = one thread per core, in the instance's own pool).
     pub threads: u32,
 }
 
@@ -116,8 +121,10 @@ pub struct Instance {
     /// Live FMU states, keyed by the address of their heap allocation (the opaque
     /// `fmi2FMUstate` handle): handles are checked here, never dereferenced.
     pub(super) fmu_states: BTreeMap<usize, Box<Snapshot>>,
-    /// This instance's thread pool when `threads` > 0 (not state: rebuilt when needed).
-    pub(super) pool: Option<rayon::ThreadPool>,
+    /// This instance's thread pool, in which every call runs (not state: built by the first
+    /// call, rebuilt between calls when `threads` changed, joined when the instance is
+    /// dropped).
+    pub(super) pool: Option<Arc<InstancePool>>,
 }
 
 impl Instance {
@@ -200,13 +207,39 @@ impl Instance {
         }
     }
 
-    /// Runs one FMI call: state check, body, error logging and the Error state transition.
-    pub(super) fn call<T>(
+    /// The instance's pool for the current `threads` setting, (re)built if needed. Called
+    /// between calls only (never inside the pool: dropping an old pool joins its threads).
+    fn pool_for_call(&mut self) -> FmiResult<Arc<InstancePool>> {
+        let setting = self.model.settings.threads;
+        match &self.pool {
+            Some(pool) if pool.setting() == setting => Ok(Arc::clone(pool)),
+            _ => {
+                // Join the old pool's threads before starting the new one.
+                self.pool = None;
+                let pool =
+                    Arc::new(InstancePool::new(setting, &self.name).map_err(FmiError::refused)?);
+                self.pool = Some(Arc::clone(&pool));
+                Ok(pool)
+            }
+        }
+    }
+
+    /// The number of worker threads of the instance's pool (0 before the first call).
+    pub fn pool_threads(&self) -> usize {
+        self.pool.as_ref().map_or(0, |p| p.num_threads())
+    }
+
+    /// Runs one FMI call in the instance's pool: state check, body, error logging and the
+    /// Error state transition.
+    pub(super) fn call<T: Send>(
         &mut self,
         f: FmiFunction,
-        body: impl FnOnce(&mut Self) -> FmiResult<T>,
+        body: impl FnOnce(&mut Self) -> FmiResult<T> + Send,
     ) -> FmiResult<T> {
-        let mut result = self.check_call(f).and_then(|()| body(self));
+        let mut result = match self.pool_for_call() {
+            Ok(pool) => pool.install(|| self.check_call(f).and_then(|()| body(self))),
+            Err(e) => Err(e),
+        };
         if let Err(e) = &mut result {
             e.logged = true;
             if e.poisoned {
@@ -424,29 +457,13 @@ impl Instance {
                     displacement_m: s.model.platen_displacement_m,
                 },
             };
-            let threads = s.model.settings.threads as usize;
-            if threads > 0
-                && s.pool.as_ref().map(rayon::ThreadPool::current_num_threads) != Some(threads)
-            {
-                let pool = rayon::ThreadPoolBuilder::new()
-                    .num_threads(threads)
-                    .build()
-                    .map_err(|e| {
-                        FmiError::refused(format!(
-                            "threads = {threads}: cannot start the thread pool: {e}"
-                        ))
-                    })?;
-                s.pool = Some(pool);
-            }
+            // Runs on the instance's pool already (see `call`).
             let world = s
                 .model
                 .world
                 .as_mut()
                 .ok_or_else(|| FmiError::failed("no world (internal error)"))?;
-            let result = match &s.pool {
-                Some(pool) if threads > 0 => pool.install(|| world.advance(h, &path)),
-                _ => world.advance(h, &path),
-            };
+            let result = world.advance(h, &path);
             match result {
                 Ok(()) => {}
                 // Refused before any integration step: nothing changed.

@@ -248,7 +248,7 @@ impl Instance {
                             .ok_or_else(|| {
                                 FmiError::refused(format!(
                                     "threads = {value} is invalid: must be in 0..={MAX_THREADS} \
-                                     (0 = the process-wide rayon pool)"
+                                     (0 = one thread per core)"
                                 ))
                             })?;
                     }

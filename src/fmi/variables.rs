@@ -149,7 +149,7 @@ pub enum Binding {
     VtkInterval,
     /// The `bond_csv_displacements` String parameter.
     BondCsvDisplacements,
-    /// The `threads` Integer parameter (0 = rayon's global pool).
+    /// The `threads` Integer parameter (0 = one thread per core, in the instance's pool).
     Threads,
 }
 
@@ -757,7 +757,7 @@ pub static VARIABLES: &[Variable] = &[
         initial: Some(Initial::Exact),
         unit: None,
         description: "Worker threads of this instance's own thread pool for the bond force loop \
-                      (0 = the process-wide rayon pool); results are bitwise identical for every value",
+                      (0 = one per core); every call of the instance runs in this pool, which fmi2FreeInstance joins; results are bitwise identical for every value",
         binding: Binding::Threads,
     },
 ];
