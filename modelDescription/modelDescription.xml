@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="AgglomerateCompression"
-  guid="{a71bfc58-1e2f-663b-2411-7d34aac48f10}"
+  guid="{93d9a9fb-a458-9cf2-ae3b-853aaf578a80}"
   description="DEM of a bonded agglomerate (rigid spheres, Timoshenko beam bonds, Hertz-Mindlin contacts) crushed between two flat platens"
   version="0.1.0"
   generationTool="agglomerate_fmu 0.1.0"
@@ -115,7 +115,7 @@
       <Real unit="1"/>
     </ScalarVariable>
     <!-- index 19 -->
-    <ScalarVariable name="structure" valueReference="201" causality="parameter" variability="fixed" initial="exact" description="Agglomerate: cubic_tetrahedral (91 particles), spherical_random (120 particles), doublet (2 particles), or a path to a CSV structure file (relative paths are resolved against the FMU resources folder)">
+    <ScalarVariable name="structure" valueReference="201" causality="parameter" variability="fixed" initial="exact" description="Agglomerate: cubic_tetrahedral (91 particles), spherical_random (120 particles), doublet (2 particles), or a path to a CSV structure file (a relative path is looked up in the working directory first, then in the FMU resources folder)">
       <String start="cubic_tetrahedral"/>
     </ScalarVariable>
     <!-- index 20 -->
@@ -227,7 +227,7 @@
       <Real unit="m/s" start="0.5"/>
     </ScalarVariable>
     <!-- index 47 -->
-    <ScalarVariable name="vtk_output_dir" valueReference="301" causality="parameter" variability="fixed" initial="exact" description="Folder for the ParaView time series (agglomerate.pvd indexing agglomerate_NNNNNN.vtp and platens_NNNNNN.vtp; created if needed; relative paths are relative to the current working directory); empty = nothing is written">
+    <ScalarVariable name="vtk_output_dir" valueReference="301" causality="parameter" variability="fixed" initial="exact" description="Folder for the ParaView time series (agglomerate.pvd indexing agglomerate_NNNNNN.vtp and platens_NNNNNN.vtp; created if needed; a relative path is looked up in the working directory first, then in the FMU resources folder, else created in the working directory); empty = nothing is written">
       <String start=""/>
     </ScalarVariable>
     <!-- index 48 -->

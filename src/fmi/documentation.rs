@@ -65,9 +65,16 @@ pub fn documentation_html() -> String {
         h,
         "<p>The <code>structure</code> parameter selects a built-in agglomerate \
          (<code>cubic_tetrahedral</code>, <code>spherical_random</code>, <code>doublet</code>) or \
-         a CSV structure file; relative paths are resolved against the FMU's \
-         <code>resources/</code> folder, which holds the built-in structures as CSV files to copy \
-         and a <code>README.txt</code> describing the format.</p>"
+         a CSV structure file. The FMU's <code>resources/</code> folder holds the built-in \
+         structures as CSV files to copy and a <code>README.txt</code> describing the \
+         format.</p><p>Path parameters (<code>structure</code> files, \
+         <code>vtk_output_dir</code>) follow one rule: an absolute path is used as given; a \
+         relative one is looked up in the working directory of the process first, then in \
+         <code>resources/</code>; if it exists in neither, the working-directory path is used \
+         (a folder is created there). When it exists in both, the working directory wins and \
+         a warning says so (your own <code>doublet.csv</code> is never replaced by the \
+         shipped one). The resolved absolute path is logged (category \
+         <code>logEvents</code>).</p>"
     );
     let _ = writeln!(h, "<h2>Outputs</h2>");
     let _ = writeln!(
@@ -86,8 +93,8 @@ pub fn documentation_html() -> String {
     let _ = writeln!(
         h,
         "<p>Nothing is written by default. With <code>vtk_output_dir</code> set (a folder, \
-         created if needed; a relative path is taken relative to the working directory of the \
-         process at <code>fmi2ExitInitializationMode</code>) the FMU writes a VTK XML time \
+         created if needed; a relative path follows the rule of path parameters above, at \
+         <code>fmi2ExitInitializationMode</code>) the FMU writes a VTK XML time \
          series: <code>agglomerate_NNNNNN.vtp</code> (particles as points with radius, \
          displacement, velocity and angular velocity; bonds as line cells with \
          sigma_Cmax, sigma_Tmax, tau_max, bond strain and an intact flag), \

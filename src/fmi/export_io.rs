@@ -10,6 +10,8 @@ use serde::{Deserialize, Serialize};
 use crate::export::{bonds_csv, VtkSeries};
 
 use super::instance::Instance;
+use super::logging::Status;
+use super::paths;
 
 /// One requested per-bond table (`bond_csv_displacements`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -64,25 +66,31 @@ pub fn parse_displacements(text: &str) -> Result<Vec<CsvTarget>, String> {
 }
 
 impl Instance {
-    /// Resolves the export folders against the working directory, creates the VTK folder
+    /// Resolves the export folders ([`paths`]: working directory, then resources), creates the VTK folder
     /// and writes frame 0.
-    pub(super) fn start_export(&self) -> Result<ExportProgress, String> {
+    pub(super) fn start_export(&mut self) -> Result<ExportProgress, String> {
+        let cwd = || paths::current_dir("vtk_output_dir");
+        let vtk_dir = if self.model.settings.vtk_output_dir.is_empty() {
+            None
+        } else {
+            let r = paths::resolve(
+                "vtk_output_dir",
+                &self.model.settings.vtk_output_dir,
+                &cwd()?,
+                self.resource_dir.as_deref(),
+            );
+            if let Some(w) = r.warning {
+                self.log(Status::Warning, w);
+            }
+            self.log(Status::Ok, format!("vtk_output_dir: {}", r.path.display()));
+            Some(r.path)
+        };
         let settings = &self.model.settings;
         let world = self
             .model
             .world
             .as_ref()
             .ok_or("no world (internal error)")?;
-        let cwd = || {
-            std::env::current_dir()
-                .map_err(|e| format!("cannot determine the current working directory: {e}"))
-        };
-        let vtk_dir = if settings.vtk_output_dir.is_empty() {
-            None
-        } else {
-            let p = PathBuf::from(&settings.vtk_output_dir);
-            Some(if p.is_relative() { cwd()?.join(p) } else { p })
-        };
         let vtk = match &vtk_dir {
             None => None,
             Some(dir) => {

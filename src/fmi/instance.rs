@@ -40,6 +40,7 @@ use crate::model::{ModelError, Params, PlatenPath, World};
 use crate::structure::StructureKind;
 
 use super::logging::{LogCategory, LogFilter, LogRecord, Status};
+use super::paths;
 use super::pool::InstancePool;
 use super::variables::{format_real as real, DEFAULT_STRUCTURE, PLATEN_DISPLACEMENT_START_M};
 
@@ -330,9 +331,24 @@ impl Instance {
 
     /// Builds the world from the current parameters; messages name the offending parameter,
     /// or the file and line of a structure file.
-    pub(super) fn build_world(&self) -> Result<World, String> {
-        let kind = StructureKind::parse(&self.model.structure, self.resource_dir.as_deref())
-            .map_err(|e| e.to_string())?;
+    pub(super) fn build_world(&mut self) -> Result<World, String> {
+        let kind = StructureKind::parse(&self.model.structure, None).map_err(|e| e.to_string())?;
+        let kind = match kind {
+            StructureKind::File(path) => {
+                let r = paths::resolve(
+                    "structure",
+                    &path.to_string_lossy(),
+                    &paths::current_dir("structure")?,
+                    self.resource_dir.as_deref(),
+                );
+                if let Some(w) = r.warning {
+                    self.log(Status::Warning, w);
+                }
+                self.log(Status::Ok, format!("structure file: {}", r.path.display()));
+                StructureKind::File(r.path)
+            }
+            built_in => built_in,
+        };
         let structure = kind.build(&self.model.params).map_err(|e| e.to_string())?;
         World::new(&self.model.params, &structure).map_err(|e| e.to_string())
     }

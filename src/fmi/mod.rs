@@ -8,6 +8,7 @@
 //! - [`values`]: `fmi2Get*` / `fmi2Set*` and input derivatives through the table.
 //! - [`snapshot`]: the FMU state store and the serialized form of a state.
 //! - [`export_io`]: VTK series and per-bond tables written during a run.
+//! - [`paths`]: the rule for relative path parameters (working directory, then resources).
 //! - [`pool`]: the thread pool of an instance, joined when it is freed.
 //! - [`logging`]: log categories, the per-instance category filter, `%` escaping.
 //! - [`c_types`]: the FMI 2.0 C types, by hand from the standard's headers.
@@ -24,6 +25,7 @@ pub mod exports;
 pub mod instance;
 pub mod logging;
 pub mod model_description;
+pub mod paths;
 pub mod pool;
 pub mod resources;
 pub mod snapshot;

@@ -510,8 +510,8 @@ pub static VARIABLES: &[Variable] = &[
         initial: Some(Initial::Exact),
         unit: None,
         description: "Agglomerate: cubic_tetrahedral (91 particles), spherical_random (120 particles), \
-                      doublet (2 particles), or a path to a CSV structure file (relative paths are \
-                      resolved against the FMU resources folder)",
+                      doublet (2 particles), or a path to a CSV structure file (a relative path is \
+                      looked up in the working directory first, then in the FMU resources folder)",
         binding: Binding::Structure,
     },
     Variable {
@@ -717,8 +717,9 @@ pub static VARIABLES: &[Variable] = &[
         initial: Some(Initial::Exact),
         unit: None,
         description: "Folder for the ParaView time series (agglomerate.pvd indexing agglomerate_NNNNNN.vtp \
-                      and platens_NNNNNN.vtp; created if needed; relative paths are relative to the \
-                      current working directory); empty = nothing is written",
+                      and platens_NNNNNN.vtp; created if needed; a relative path is looked up in the \
+                      working directory first, then in the FMU resources folder, else created in \
+                      the working directory); empty = nothing is written",
         binding: Binding::VtkOutputDir,
     },
     Variable {
