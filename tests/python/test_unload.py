@@ -35,12 +35,23 @@ CHILD = textwrap.dedent(
         with open("/proc/self/maps") as f:
             return [line.strip() for line in f if folder in line]
 
+    # A simple cubic block of 10 x 10 x 10 particles at the doublet's spacing (4.25 mm
+    # between centres of 2 mm spheres): 3 x 10 x 10 x 9 = 2700 bonds, above the 2048 from
+    # which the bond forces are computed in parallel, also when the world is built.
+    block = os.path.join(tempfile.mkdtemp(prefix="agglo_block_"), "block.csv")
+    with open(block, "w") as f:
+        f.write("x,y,z,radius\\n")
+        for i in range(10):
+            for j in range(10):
+                for k in range(10):
+                    f.write(f"{i * 4.25e-3},{j * 4.25e-3},{k * 4.25e-3},2e-3\\n")
+
     base = threads()
     cycles = []
-    # The default structure (cubic_tetrahedral, its forces evaluated when the world is
-    # built) with threads = 0 (one per core) and = 3; the doublet with threads = 2.
+    # The default structure with threads = 0 (one per core) and = 3; the doublet with
+    # threads = 2; the block (parallel bond forces) with threads = 0.
     for k, (structure, n_threads) in enumerate(
-        [("cubic_tetrahedral", 0), ("cubic_tetrahedral", 3), ("doublet", 2)]
+        [("cubic_tetrahedral", 0), ("cubic_tetrahedral", 3), ("doublet", 2), (block, 0)]
     ):
         folder = str(extract(fmu_path, unzipdir=tempfile.mkdtemp(prefix="agglo_unload_")))
         fmu = FMU2Slave(
@@ -55,6 +66,7 @@ CHILD = textwrap.dedent(
         fmu.setString([vr["structure"]], [structure])
         fmu.setInteger([vr["threads"]], [n_threads])
         fmu.exitInitializationMode()
+        bonds = fmu.getInteger([vr["intact_bonds"]])[0]
         for i in range(3):
             fmu.setReal([vr["platen_displacement"]], [2e-3 * (i + 1) * 1e-3])
             fmu.doStep(currentCommunicationPoint=i * 1e-3, communicationStepSize=1e-3)
@@ -66,6 +78,7 @@ CHILD = textwrap.dedent(
         fmu.freeLibrary()
         cycles.append(
             {
+                "bonds": bonds,
                 "during": during,
                 "mapped_during": mapped_during,
                 "after_free": after_free,
@@ -90,6 +103,7 @@ def test_free_and_dlclose_leave_no_thread_and_no_mapping(fmu_path):
     line = next(line for line in r.stdout.splitlines() if line.startswith("RESULT "))
     result = json.loads(line[len("RESULT ") :])
     base = result["base"]
+    assert result["cycles"][3]["bonds"] == 2700, "the block must use the parallel path"
     for k, c in enumerate(result["cycles"]):
         # The measurement sees the library and the pool while the instance lives...
         assert c["mapped_during"] > 0, (k, c)
