@@ -859,6 +859,28 @@ mod tests {
     }
 
     #[test]
+    fn calls_run_in_the_instance_pool_sized_by_threads() {
+        let mut i = Instance::new("pool", None, false);
+        assert_eq!(i.pool_threads(), 0, "no pool before the first call");
+        i.enter_initialization_mode().unwrap();
+        // threads = 0: one per core (rayon's default count, RAYON_NUM_THREADS if set).
+        let per_core = std::env::var("RAYON_NUM_THREADS")
+            .ok()
+            .and_then(|v| v.parse::<usize>().ok())
+            .filter(|&n| n > 0)
+            .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
+        assert_eq!(i.pool_threads(), per_core);
+        i.set_integer(&[vr("threads")], &[3]).unwrap();
+        // Rebuilt between calls, before the next one runs.
+        i.set_string(&[vr("structure")], &["doublet".to_string()])
+            .unwrap();
+        assert_eq!(i.pool_threads(), 3);
+        let mut n = [0];
+        i.get_integer(&[vr("threads")], &mut n).unwrap();
+        assert_eq!(n[0], 3);
+    }
+
+    #[test]
     fn reset_gives_identical_runs() {
         let mut i = initialized("doublet");
         ramp(&mut i, 20, 1e-3, 2e-3);
