@@ -194,7 +194,7 @@ pub struct FmiError {
     pub message: String,
     /// Whether the model was left modified (the instance goes to [`State::Error`]).
     pub poisoned: bool,
-    /// Whether the message has been queued for the logger already (by [`Instance`]); the
+    /// Whether the message has been queued for the logger already (by [`super::Instance`]); the
     /// exports log the errors of their own argument checks, which have not.
     pub logged: bool,
 }
