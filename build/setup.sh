@@ -1,8 +1,8 @@
 #!/usr/bin/env bash
 # Installs what build/run.sh and build/test.sh need on a fresh machine that has the Rust
 # toolchain and Python 3.11 (both call this script first; running it again is quick):
-#   - Debian packages: libclang-dev (bindgen in the build of `fmi-sys`, which the FMI types
-#     and the harness's `fmi` crate use) and zip (build/package.sh), with apt-get when root;
+#   - Debian packages: libclang-dev (bindgen in the build of `fmi-sys`, which the harness's
+#     `fmi` crate uses; the FMU's library needs neither) and zip (build/package.sh), with apt-get when root;
 #     as another user it names what is missing and goes on.
 #   - with --python: the venv .venv with tests/python/requirements.txt (fmpy, libcosimpy,
 #     numpy, pytest); installs python3-venv with apt-get when `python3 -m venv` fails (Debian

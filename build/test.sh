@@ -20,7 +20,7 @@ cargo fmt --check
 step "direct dependencies of the FMU's library"
 direct=$(cargo tree -e normal --no-default-features --depth 1 --prefix none | awk 'NR > 1 { print $1 }')
 echo $direct
-tools=$(printf '%s\n' $direct | grep -xE 'fmi|plotters|xmlparser|log|libc|strsim|tempfile' || true)
+tools=$(printf '%s\n' $direct | grep -xE 'fmi|fmi-sys|plotters|xmlparser|log|strsim|tempfile' || true)
 if [ -n "$tools" ]; then
     echo "error: the FMU's library depends on $(echo $tools): make them optional (feature harness or study)" >&2
     exit 1

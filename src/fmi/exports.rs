@@ -17,7 +17,7 @@ use std::any::Any;
 use std::ffi::{c_char, CStr, CString};
 use std::panic::{catch_unwind, AssertUnwindSafe};
 
-use fmi_sys::fmi2::{
+use super::c_types::{
     fmi2Boolean, fmi2Byte, fmi2CallbackFunctions, fmi2Component, fmi2FMUstate, fmi2Integer,
     fmi2Real, fmi2Status, fmi2StatusKind, fmi2StatusKind_fmi2DoStepStatus,
     fmi2StatusKind_fmi2LastSuccessfulTime, fmi2StatusKind_fmi2PendingStatus,
@@ -1054,8 +1054,9 @@ mod tests {
             unsafe extern "C" fn(*mut c_void, fmi2String, fmi2Status, fmi2String, fmi2String);
         // SAFETY: same ABI for the five fixed arguments, and the FMU never passes variadic
         // ones (see `test_logger`); test-only.
-        let logger =
-            unsafe { std::mem::transmute::<Fixed, fmi_sys::fmi2::fmi2CallbackLogger>(test_logger) };
+        let logger = unsafe {
+            std::mem::transmute::<Fixed, crate::fmi::c_types::fmi2CallbackLogger>(test_logger)
+        };
         fmi2CallbackFunctions {
             logger,
             allocateMemory: None,
@@ -1088,7 +1089,7 @@ mod tests {
         let uri = c"file:///tmp/a%20b";
         let c = instantiate(&log, "{wrong}", fmi2Type_fmi2CoSimulation, uri);
         assert!(c.is_null());
-        let c = instantiate(&log, &variables::guid(), 0, uri);
+        let c = instantiate(&log, variables::guid(), 0, uri);
         assert!(c.is_null());
         let msgs = log.lock().unwrap().clone();
         assert!(msgs.iter().any(|m| m.2.contains("fmuGUID")), "{msgs:?}");
@@ -1111,7 +1112,7 @@ mod tests {
         let log = Log::default();
         let c = instantiate(
             &log,
-            &variables::guid(),
+            variables::guid(),
             fmi2Type_fmi2CoSimulation,
             c"file:///tmp/r%C3%A9s%20dir",
         );
@@ -1249,7 +1250,7 @@ mod tests {
         let log = Log::default();
         let c = instantiate(
             &log,
-            &variables::guid(),
+            variables::guid(),
             fmi2Type_fmi2CoSimulation,
             c"file:///tmp",
         );
@@ -1282,7 +1283,7 @@ mod tests {
             let log = Log::default();
             let c = instantiate(
                 &log,
-                &variables::guid(),
+                variables::guid(),
                 fmi2Type_fmi2CoSimulation,
                 c"file:///tmp",
             );

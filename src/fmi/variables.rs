@@ -1,21 +1,20 @@
 //! The variable table of the FMU: the single source of truth for names, value references,
 //! types, causalities, variabilities, units, start values and descriptions. The committed
-//! `modelDescription/modelDescription.xml`, the GUID and `documentation/index.html` are all
-//! generated from it (STYLE.md, "One source of truth").
+//! `modelDescription/modelDescription.xml`, the GUID ([`super::model_description`]) and
+//! `documentation/index.html` ([`super::documentation`]) are all generated from it
+//! (STYLE.md, "One source of truth").
 //!
-//! Owns: [`VARIABLES`], [`UNITS`], [`model_description_xml`], [`guid`],
-//! [`documentation_html`]. Start values of the material parameters come from
-//! [`Params::default`]; nothing here holds per-instance state.
+//! Owns: [`VARIABLES`], [`UNITS`], the lookups and [`format_real`]. Start values of the
+//! material parameters come from [`Params::default`]; nothing here holds per-instance state.
 //!
 //! To add a variable: append a row to [`VARIABLES`] with a new value reference (never reuse
 //! or renumber one: scripts and process models depend on them), add its unit to [`UNITS`] if
 //! new, run `cargo run --bin write_model_description` and commit the regenerated XML.
 
-use std::fmt::Write as _;
-
 use crate::model::{Observables, Params};
 
-use super::logging::LogCategory;
+pub use super::documentation::documentation_html;
+pub use super::model_description::{guid, model_description_xml};
 
 /// `modelIdentifier` and `modelName`.
 pub const MODEL_IDENTIFIER: &str = "AgglomerateCompression";
@@ -150,7 +149,7 @@ pub enum Binding {
     VtkInterval,
     /// The `bond_csv_displacements` String parameter.
     BondCsvDisplacements,
-    /// The `threads` Integer parameter (0 = rayon's global pool).
+    /// The `threads` Integer parameter (0 = one thread per core, in the instance's pool).
     Threads,
 }
 
@@ -511,8 +510,8 @@ pub static VARIABLES: &[Variable] = &[
         initial: Some(Initial::Exact),
         unit: None,
         description: "Agglomerate: cubic_tetrahedral (91 particles), spherical_random (120 particles), \
-                      doublet (2 particles), or a path to a CSV structure file (relative paths are \
-                      resolved against the FMU resources folder)",
+                      doublet (2 particles), or a path to a CSV structure file (a relative path is \
+                      looked up in the working directory first, then in the FMU resources folder)",
         binding: Binding::Structure,
     },
     Variable {
@@ -706,7 +705,7 @@ pub static VARIABLES: &[Variable] = &[
         "max_platen_speed",
         max_platen_speed_m_s,
         "m/s",
-        "Largest accepted platen speed within a communication step; a faster command (a sudden jump of platen_displacement) is refused with fmi2Discard and nothing moves"
+        "Largest accepted platen speed within a communication step; a faster command (a sudden jump of platen_displacement) is refused with fmi2Error (not fmi2Discard: no shorter step can meet a speed limit) and nothing moves"
     ),
     // --- export and execution settings (not model parameters: they do not change results) ---
     Variable {
@@ -718,8 +717,9 @@ pub static VARIABLES: &[Variable] = &[
         initial: Some(Initial::Exact),
         unit: None,
         description: "Folder for the ParaView time series (agglomerate.pvd indexing agglomerate_NNNNNN.vtp \
-                      and platens_NNNNNN.vtp; created if needed; relative paths are relative to the \
-                      current working directory); empty = nothing is written",
+                      and platens_NNNNNN.vtp; created if needed; a relative path is looked up in the \
+                      working directory first, then in the FMU resources folder, else created in \
+                      the working directory); empty = nothing is written",
         binding: Binding::VtkOutputDir,
     },
     Variable {
@@ -758,7 +758,7 @@ pub static VARIABLES: &[Variable] = &[
         initial: Some(Initial::Exact),
         unit: None,
         description: "Worker threads of this instance's own thread pool for the bond force loop \
-                      (0 = the process-wide rayon pool); results are bitwise identical for every value",
+                      (0 = one per core); every call of the instance runs in this pool, which fmi2FreeInstance joins; results are bitwise identical for every value",
         binding: Binding::Threads,
     },
 ];
@@ -789,455 +789,10 @@ pub fn format_real(x: f64) -> String {
     }
 }
 
-/// Escapes text for an XML / HTML attribute or element.
-fn escape_xml(s: &str) -> String {
-    let mut out = String::with_capacity(s.len());
-    for c in s.chars() {
-        match c {
-            '&' => out.push_str("&amp;"),
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
-
-/// The units used by at least one variable, in [`UNITS`] order.
-fn used_units() -> Vec<&'static Unit> {
-    UNITS
-        .iter()
-        .filter(|u| VARIABLES.iter().any(|v| v.unit == Some(u.name)))
-        .collect()
-}
-
-const GUID_PLACEHOLDER: &str = "{00000000-0000-0000-0000-000000000000}";
-
-fn render_model_description(guid: &str) -> String {
-    let mut x = String::new();
-    let version = env!("CARGO_PKG_VERSION");
-    let _ = writeln!(x, r#"<?xml version="1.0" encoding="UTF-8"?>"#);
-    let _ = writeln!(
-        x,
-        "<!-- Generated from the variable table in src/fmi/variables.rs by the write_model_description binary: do not edit. -->"
-    );
-    let _ = writeln!(x, "<fmiModelDescription");
-    let _ = writeln!(x, r#"  fmiVersion="2.0""#);
-    let _ = writeln!(x, r#"  modelName="{MODEL_IDENTIFIER}""#);
-    let _ = writeln!(x, r#"  guid="{guid}""#);
-    let _ = writeln!(
-        x,
-        r#"  description="{}""#,
-        escape_xml(
-            "DEM of a bonded agglomerate (rigid spheres, Timoshenko beam bonds, Hertz-Mindlin \
-             contacts) crushed between two flat platens"
-        )
-    );
-    let _ = writeln!(x, r#"  version="{version}""#);
-    let _ = writeln!(x, r#"  generationTool="agglomerate_fmu {version}""#);
-    let _ = writeln!(x, r#"  variableNamingConvention="flat""#);
-    let _ = writeln!(x, r#"  numberOfEventIndicators="0">"#);
-    let _ = writeln!(x, "  <CoSimulation");
-    let _ = writeln!(x, r#"    modelIdentifier="{MODEL_IDENTIFIER}""#);
-    let _ = writeln!(x, r#"    needsExecutionTool="false""#);
-    let _ = writeln!(x, r#"    canHandleVariableCommunicationStepSize="true""#);
-    let _ = writeln!(x, r#"    canInterpolateInputs="true""#);
-    let _ = writeln!(x, r#"    maxOutputDerivativeOrder="0""#);
-    let _ = writeln!(x, r#"    canBeInstantiatedOnlyOncePerProcess="false""#);
-    let _ = writeln!(x, r#"    canNotUseMemoryManagementFunctions="true""#);
-    let _ = writeln!(x, r#"    canGetAndSetFMUstate="true""#);
-    let _ = writeln!(x, r#"    canSerializeFMUstate="true""#);
-    let _ = writeln!(x, r#"    providesDirectionalDerivative="false"/>"#);
-    let _ = writeln!(x, "  <UnitDefinitions>");
-    for u in used_units() {
-        let mut base = String::new();
-        for (sym, e) in [("kg", u.kg), ("m", u.m), ("s", u.s)] {
-            if e != 0 {
-                let _ = write!(base, r#" {sym}="{e}""#);
-            }
-        }
-        let _ = writeln!(
-            x,
-            r#"    <Unit name="{}"><BaseUnit{base}/></Unit>"#,
-            escape_xml(u.name)
-        );
-    }
-    let _ = writeln!(x, "  </UnitDefinitions>");
-    let _ = writeln!(x, "  <LogCategories>");
-    for c in LogCategory::ALL {
-        let _ = writeln!(
-            x,
-            r#"    <Category name="{}" description="{}"/>"#,
-            c.name(),
-            escape_xml(c.description())
-        );
-    }
-    let _ = writeln!(x, "  </LogCategories>");
-    let _ = writeln!(
-        x,
-        r#"  <DefaultExperiment startTime="{}" stopTime="{}" stepSize="{}"/>"#,
-        format_real(DEFAULT_START_TIME_S),
-        format_real(DEFAULT_STOP_TIME_S),
-        format_real(DEFAULT_STEP_SIZE_S)
-    );
-    let _ = writeln!(x, "  <ModelVariables>");
-    for (k, v) in VARIABLES.iter().enumerate() {
-        let _ = writeln!(x, "    <!-- index {} -->", k + 1);
-        let _ = write!(
-            x,
-            r#"    <ScalarVariable name="{}" valueReference="{}" causality="{}" variability="{}""#,
-            escape_xml(v.name),
-            v.value_reference,
-            v.causality.name(),
-            v.variability.name()
-        );
-        if let Some(i) = v.initial {
-            let _ = write!(x, r#" initial="{}""#, i.name());
-        }
-        let _ = writeln!(x, r#" description="{}">"#, escape_xml(v.description));
-        let _ = write!(x, "      <{}", v.var_type.name());
-        if let Some(u) = v.unit {
-            let _ = write!(x, r#" unit="{}""#, escape_xml(u));
-        }
-        if let Some(s) = v.start() {
-            let _ = write!(x, r#" start="{}""#, escape_xml(&s.to_xml_text()));
-        }
-        let _ = writeln!(x, "/>");
-        let _ = writeln!(x, "    </ScalarVariable>");
-    }
-    let _ = writeln!(x, "  </ModelVariables>");
-    let inputs: Vec<String> = VARIABLES
-        .iter()
-        .filter(|v| v.causality == Causality::Input)
-        .map(|v| v.index().to_string())
-        .collect();
-    let parameters: Vec<String> = VARIABLES
-        .iter()
-        .filter(|v| v.causality == Causality::Parameter && v.affects_outputs())
-        .map(|v| v.index().to_string())
-        .collect();
-    let outputs: Vec<&Variable> = VARIABLES
-        .iter()
-        .filter(|v| v.causality == Causality::Output)
-        .collect();
-    let _ = writeln!(x, "  <ModelStructure>");
-    let _ = writeln!(x, "    <Outputs>");
-    // During stepping every output depends on the input: the platen reaches the value set
-    // for a step at its end, and the forces follow it (nonlinearly: kind "dependent").
-    let kinds = vec!["dependent"; inputs.len()].join(" ");
-    for v in &outputs {
-        let _ = writeln!(
-            x,
-            r#"      <Unknown index="{}" dependencies="{}" dependenciesKind="{kinds}"/>"#,
-            v.index(),
-            inputs.join(" ")
-        );
-    }
-    let _ = writeln!(x, "    </Outputs>");
-    let _ = writeln!(x, "    <InitialUnknowns>");
-    // At initialization the platen is at 0 whatever the input: the initial outputs depend
-    // on the model parameters (structure, geometry, bonding rule) only, not on the export
-    // settings and the thread count.
-    for v in &outputs {
-        let _ = writeln!(
-            x,
-            r#"      <Unknown index="{}" dependencies="{}"/>"#,
-            v.index(),
-            parameters.join(" ")
-        );
-    }
-    let _ = writeln!(x, "    </InitialUnknowns>");
-    let _ = writeln!(x, "  </ModelStructure>");
-    let _ = writeln!(x, "</fmiModelDescription>");
-    x
-}
-
-/// FNV-1a, 64 bit, from `basis`.
-fn fnv1a64(bytes: &[u8], basis: u64) -> u64 {
-    let mut h = basis;
-    for &b in bytes {
-        h ^= u64::from(b);
-        h = h.wrapping_mul(0x0000_0100_0000_01b3);
-    }
-    h
-}
-
-/// The GUID: two FNV-1a hashes of the model description (with a placeholder in place of the
-/// GUID) formatted as `{8-4-4-4-12}`. Changes whenever the interface changes.
-pub fn guid() -> String {
-    let text = render_model_description(GUID_PLACEHOLDER);
-    let a = fnv1a64(text.as_bytes(), 0xcbf2_9ce4_8422_2325);
-    let b = fnv1a64(text.as_bytes(), a ^ 0x9e37_79b9_7f4a_7c15);
-    let hex = format!("{a:016x}{b:016x}");
-    format!(
-        "{{{}-{}-{}-{}-{}}}",
-        &hex[0..8],
-        &hex[8..12],
-        &hex[12..16],
-        &hex[16..20],
-        &hex[20..32]
-    )
-}
-
-/// The complete `modelDescription.xml`.
-pub fn model_description_xml() -> String {
-    render_model_description(&guid())
-}
-
-/// `documentation/index.html` of the FMU: the model, the units and every variable.
-pub fn documentation_html() -> String {
-    let mut h = String::new();
-    let version = env!("CARGO_PKG_VERSION");
-    let _ = writeln!(h, "<!DOCTYPE html>");
-    let _ = writeln!(h, r#"<html lang="en">"#);
-    let _ = writeln!(h, "<head>");
-    let _ = writeln!(h, r#"<meta charset="utf-8">"#);
-    let _ = writeln!(h, "<title>{MODEL_IDENTIFIER}</title>");
-    let _ = writeln!(
-        h,
-        "<style>body{{font-family:sans-serif;max-width:70em;margin:2em auto;padding:0 1em}}\
-         table{{border-collapse:collapse}}td,th{{border:1px solid #bbb;padding:0.2em 0.5em;\
-         text-align:left;vertical-align:top}}code{{background:#f4f4f4}}</style>"
-    );
-    let _ = writeln!(h, "</head>");
-    let _ = writeln!(h, "<body>");
-    let _ = writeln!(h, "<h1>{MODEL_IDENTIFIER} (FMI 2.0 Co-Simulation)</h1>");
-    let _ = writeln!(
-        h,
-        "<p>Generated by agglomerate_fmu {version}; GUID <code>{}</code>.</p>",
-        guid()
-    );
-    let _ = writeln!(h, "<h2>The model</h2>");
-    let _ = writeln!(
-        h,
-        "<p>A Discrete Element Method (DEM) model of an agglomerate of rigid spherical primary \
-         particles joined by elastic Timoshenko beam bonds (TBBM), touching each other and the \
-         platens through Hertz-Mindlin contacts, and crushed between two flat rigid platens. \
-         The bottom platen is fixed; the top platen starts touching the highest particle and \
-         moves down by the input <code>platen_displacement</code>. A bond breaks when its \
-         compressive, tensile or shear stress exceeds its strength. The FMU integrates the \
-         particle motion with velocity Verlet at a fixed DEM time step (automatic by default) \
-         exactly to the end of every communication step, and reports the platen reaction \
-         forces, bond stresses and bond counts.</p>"
-    );
-    let _ = writeln!(h, "<h2>Driving the input</h2>");
-    let _ = writeln!(
-        h,
-        "<p>Within a communication step the top platen moves linearly from where it is to the \
-         value of <code>platen_displacement</code> set before <code>fmi2DoStep</code>, reaching \
-         it at the end of the step (with <code>fmi2SetRealInputDerivatives</code> it follows the \
-         Taylor polynomial of the derivatives instead). The value must be finite and &gt;= 0. \
-         The default experiment ({} s to {} s, step {} s) is sized for the reference \
-         compression at {} m/s to 1 mm: drive <code>platen_displacement</code> with the ramp \
-         u(t) = {} m/s &times; t. A master that sets inputs at the start of each step (as \
-         fmpy does) makes the platen lag its input signal by one communication step.</p>",
-        format_real(DEFAULT_START_TIME_S),
-        format_real(DEFAULT_STOP_TIME_S),
-        format_real(DEFAULT_STEP_SIZE_S),
-        format_real(REFERENCE_LOADING_RATE_M_S),
-        format_real(REFERENCE_LOADING_RATE_M_S),
-    );
-    let _ = writeln!(h, "<h2>Structures</h2>");
-    let _ = writeln!(
-        h,
-        "<p>The <code>structure</code> parameter selects a built-in agglomerate \
-         (<code>cubic_tetrahedral</code>, <code>spherical_random</code>, <code>doublet</code>) or \
-         a CSV structure file; relative paths are resolved against the FMU's \
-         <code>resources/</code> folder, which holds the built-in structures as CSV files to copy \
-         and a <code>README.txt</code> describing the format.</p>"
-    );
-    let _ = writeln!(h, "<h2>Outputs</h2>");
-    let _ = writeln!(
-        h,
-        "<p>Besides the platen forces and displacement, the FMU reports bond statistics over \
-         the intact bonds: the largest compressive, tensile and shear stress (sigma_Cmax, \
-         sigma_Tmax, tau_max of the Timoshenko beam bond) and their sums \
-         (<code>total_compressive_bond_stress</code>, <code>total_tensile_bond_stress</code>, \
-         <code>total_shear_bond_stress</code>), the largest and mean bond strain, the number \
-         of intact and broken bonds, the number of <code>fragments</code> (connected clusters \
-         of particles through intact bonds; a lone particle counts as one) and the mass \
-         fraction of the largest fragment. All are available in initialization mode too (from \
-         the world built with the current parameters).</p>"
-    );
-    let _ = writeln!(h, "<h2>Export for ParaView and per-bond tables</h2>");
-    let _ = writeln!(
-        h,
-        "<p>Nothing is written by default. With <code>vtk_output_dir</code> set (a folder, \
-         created if needed; a relative path is taken relative to the working directory of the \
-         process at <code>fmi2ExitInitializationMode</code>) the FMU writes a VTK XML time \
-         series: <code>agglomerate_NNNNNN.vtp</code> (particles as points with radius, \
-         displacement, velocity and angular velocity; bonds as line cells with \
-         sigma_Cmax, sigma_Tmax, tau_max, bond strain and an intact flag), \
-         <code>platens_NNNNNN.vtp</code> (the two platens with their reaction forces) and the \
-         index <code>agglomerate.pvd</code> to open in ParaView (its time stamps are the \
-         simulated time since initialization, i.e. the FMU time minus the start time). Frame \
-         0 is written at the end \
-         of <code>fmi2ExitInitializationMode</code>; then, with <code>vtk_interval</code> = 0, \
-         a frame at the end of every <code>fmi2DoStep</code>, else at the end of every step \
-         after which at least <code>vtk_interval</code> of simulated time has passed since the \
-         last frame. <code>bond_csv_displacements</code> lists platen displacements in m \
-         (comma-separated, e.g. <code>2e-4,5e-4,1e-3</code>); at the end of the first \
-         <code>fmi2DoStep</code> after which <code>applied_displacement</code> has reached a \
-         value (within a relative 1e-9), the per-bond table <code>bonds_u&lt;value as \
-         written&gt;.csv</code> (e.g. <code>bonds_u2e-4.csv</code>) is written into \
-         <code>vtk_output_dir</code>, or into the working directory if that is empty. The \
-         frames and tables written are part of the FMU state: after \
-         <code>fmi2SetFMUstate</code> the series continues from the restored frame number, \
-         overwriting later frames. A file that cannot be written is an <code>fmi2Error</code> \
-         naming the path: refused at <code>fmi2ExitInitializationMode</code> (the instance \
-         stays in initialization mode), or after a computed <code>fmi2DoStep</code> (the \
-         instance goes to the error state).</p>"
-    );
-    let _ = writeln!(h, "<h2>Errors, refused calls and fmi2Discard</h2>");
-    let _ = writeln!(
-        h,
-        "<p>Every <code>fmi2Error</code>, <code>fmi2Discard</code> and <code>fmi2Warning</code> \
-         comes with a log message (categories <code>logStatusError</code> and \
-         <code>logStatusWarning</code>, on even with <code>loggingOn = false</code>) naming \
-         the function, the variable or argument and the value. A refused call changes \
-         nothing: the instance stays in its state and the call can be repeated with valid \
-         arguments. Refused with <code>fmi2Error</code>: a call not allowed in the current \
-         state (\"illegal call sequence\", following the Co-Simulation state machine of FMI \
-         2.0), an unknown value reference or one of another type, NULL arrays with a non-zero \
-         length (zero lengths with NULL arrays are fine), a non-finite or negative \
-         <code>platen_displacement</code>, a parameter value outside its range (refused by \
-         <code>fmi2SetReal</code> / <code>fmi2SetInteger</code> / <code>fmi2SetString</code> \
-         already), a <code>communicationStepSize</code> &lt;= 0 or non-finite, a \
-         <code>currentCommunicationPoint</code> that does not match the FMU's time, a step \
-         past <code>stopTime</code>, a step needing more than {max_steps:e} DEM time steps, \
-         and at <code>fmi2ExitInitializationMode</code> a model that cannot be built (a \
-         structure file that is missing, unreadable or malformed, with file and line; \
-         overlapping particles; no bonds; a <code>time_step</code> above the critical time \
-         step; parameters inconsistent with each other). <code>fmi2DoStep</code> returns \
-         <code>fmi2Discard</code>, also changing nothing, for a platen command faster than \
-         <code>max_platen_speed</code> (a sudden jump of <code>platen_displacement</code>, or \
-         input derivatives that fast): repeat the step with a smaller change or a longer \
-         step. A failure after the model has changed (the integration became unstable, an \
-         export file could not be written after the step, an internal error) returns \
-         <code>fmi2Error</code> and moves the instance to the error state, from which \
-         <code>fmi2Reset</code> or <code>fmi2SetFMUstate</code> recover. \
-         <code>fmi2GetRealStatus</code> answers <code>fmi2LastSuccessfulTime</code> and \
-         <code>fmi2GetBooleanStatus</code> <code>fmi2Terminated</code> (always false); the \
-         other status kinds, and <code>fmi2GetStatus</code>, <code>fmi2GetIntegerStatus</code> \
-         and <code>fmi2GetStringStatus</code>, return <code>fmi2Discard</code> (steps are \
-         synchronous, so there is no status to report); \
-         <code>fmi2GetDirectionalDerivative</code>, \
-         <code>fmi2GetRealOutputDerivatives</code> and <code>fmi2CancelStep</code> are not \
-         supported and return <code>fmi2Error</code>.</p>",
-        max_steps = super::instance::MAX_DEM_STEPS_PER_DO_STEP
-    );
-    let _ = writeln!(h, "<h2>FMU state</h2>");
-    let _ = writeln!(
-        h,
-        "<p><code>fmi2GetFMUstate</code> snapshots everything: the state machine, all \
-         parameters and inputs, the time, every particle and bond and the export progress; \
-         restoring it and repeating the same calls gives bitwise identical outputs. The \
-         serialized form is versioned and pointer-free (it can be restored in another \
-         process on the same FMU version); buffers from another FMU version or interface, \
-         truncated or corrupt ones are refused with <code>fmi2Error</code>. \
-         <code>fmi2SetFMUstate</code> refuses a state saved with another \
-         <code>structure</code> than the instance's current <code>structure</code> parameter: \
-         to restore a state in a new instance, set <code>structure</code> to the same value \
-         first (it may be done right after <code>fmi2Instantiate</code>).</p>"
-    );
-    let _ = writeln!(h, "<h2>Threads</h2>");
-    let _ = writeln!(
-        h,
-        "<p>Several instances can be used at once from different threads (there is no \
-         global mutable state). Structures with at least 2048 bonds compute the bond forces \
-         in parallel: with <code>threads</code> = 0 on the process-wide rayon pool \
-         (<code>RAYON_NUM_THREADS</code> sets its size), with <code>threads</code> &gt; 0 on a \
-         pool of that many threads owned by the instance. The results are bitwise identical \
-         for every thread count.</p>"
-    );
-    let _ = writeln!(h, "<h2>Units</h2>");
-    let _ = writeln!(
-        h,
-        "<p>All quantities are SI. Units and their base-unit exponents:</p>"
-    );
-    let _ = writeln!(h, "<table>");
-    let _ = writeln!(h, "<tr><th>Unit</th><th>kg</th><th>m</th><th>s</th></tr>");
-    for u in used_units() {
-        let _ = writeln!(
-            h,
-            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td></tr>",
-            escape_xml(u.name),
-            u.kg,
-            u.m,
-            u.s
-        );
-    }
-    let _ = writeln!(h, "</table>");
-    let _ = writeln!(h, "<h2>Variables</h2>");
-    let _ = writeln!(h, "<table>");
-    let _ = writeln!(
-        h,
-        "<tr><th>Name</th><th>Value reference</th><th>Type</th><th>Causality</th>\
-         <th>Variability</th><th>Unit</th><th>Start</th><th>Description</th></tr>"
-    );
-    for v in VARIABLES {
-        let _ =
-            writeln!(
-            h,
-            "<tr><td><code>{}</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td>\
-             <td>{}</td><td>{}</td></tr>",
-            escape_xml(v.name),
-            v.value_reference,
-            v.var_type.name(),
-            v.causality.name(),
-            v.variability.name(),
-            v.unit.map(escape_xml).unwrap_or_else(|| "&ndash;".to_string()),
-            v.start()
-                .map(|s| escape_xml(&s.to_xml_text()))
-                .unwrap_or_else(|| "&ndash;".to_string()),
-            escape_xml(v.description)
-        );
-    }
-    let _ = writeln!(h, "</table>");
-    let _ = writeln!(h, "<h2>Log categories</h2>");
-    let _ = writeln!(h, "<ul>");
-    for c in LogCategory::ALL {
-        let _ = writeln!(
-            h,
-            "<li><code>{}</code>: {}</li>",
-            c.name(),
-            escape_xml(c.description())
-        );
-    }
-    let _ = writeln!(h, "</ul>");
-    let _ = writeln!(h, "</body>");
-    let _ = writeln!(h, "</html>");
-    h
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::collections::HashSet;
-
-    #[test]
-    fn committed_model_description_is_current() {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("modelDescription/modelDescription.xml");
-        let committed = std::fs::read_to_string(&path).unwrap_or_default();
-        assert!(
-            committed == model_description_xml(),
-            "{} is out of date: run `cargo run --bin write_model_description`",
-            path.display()
-        );
-    }
-
-    #[test]
-    fn xml_comments_are_well_formed() {
-        let xml = model_description_xml();
-        for part in xml.split("<!--").skip(1) {
-            let inner = part.split("-->").next().unwrap();
-            assert!(!inner.contains("--"), "`--` inside an XML comment: {inner}");
-        }
-    }
-
     #[test]
     fn names_and_value_references_are_unique() {
         let mut names = HashSet::new();
@@ -1314,6 +869,7 @@ mod tests {
 
     /// Exhaustive destructuring: adding a field to `Params` breaks this test until the field
     /// has its row in the table.
+
     #[test]
     fn every_params_field_has_a_variable() {
         let Params {
@@ -1385,6 +941,7 @@ mod tests {
     }
 
     /// Each setter writes its own field and only that one (guards copy-paste slips).
+
     #[test]
     fn param_bindings_are_consistent() {
         let reals: Vec<&Variable> = VARIABLES
@@ -1451,49 +1008,5 @@ mod tests {
         assert_eq!(format_real(136e6), "1.36e8");
         assert_eq!(format_real(0.3), "0.3");
         assert_eq!(format_real(0.0), "0");
-    }
-
-    #[test]
-    fn guid_is_stable_and_formatted() {
-        let g = guid();
-        assert_eq!(g, guid());
-        assert_eq!(g.len(), 38);
-        let parts: Vec<usize> = g
-            .trim_matches(|c| c == '{' || c == '}')
-            .split('-')
-            .map(str::len)
-            .collect();
-        assert_eq!(parts, vec![8, 4, 4, 4, 12]);
-        assert!(model_description_xml().contains(&format!("guid=\"{g}\"")));
-    }
-
-    #[test]
-    fn model_structure_lists_every_output() {
-        let xml = model_description_xml();
-        for v in VARIABLES
-            .iter()
-            .filter(|v| v.causality == Causality::Output)
-        {
-            let tag = format!(
-                r#"<Unknown index="{}" dependencies="1" dependenciesKind="dependent"/>"#,
-                v.index()
-            );
-            assert!(xml.contains(&tag), "{}", v.name);
-        }
-        for u in used_units() {
-            assert!(xml.contains(&format!(r#"<Unit name="{}">"#, u.name)));
-        }
-    }
-
-    #[test]
-    fn documentation_lists_every_variable() {
-        let html = documentation_html();
-        for v in VARIABLES {
-            assert!(
-                html.contains(&format!("<code>{}</code>", v.name)),
-                "{}",
-                v.name
-            );
-        }
     }
 }
