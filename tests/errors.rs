@@ -101,17 +101,21 @@ fn time_step_above_critical_is_refused_with_both_values() {
     assert_eq!(build(&p).unwrap().time_step_s(), 0.9 * critical);
 }
 
+/// A structure without bonds is accepted with one warning (its particles interact by
+/// contact only); overlapping particles are refused.
 #[test]
-fn structure_without_bonds_or_with_overlaps_is_refused() {
+fn structure_without_bonds_warns_and_overlaps_are_refused() {
     let p = Params {
         bond_contact_radius_m: 1e-3,
         ..Params::default()
     };
     let s = StructureKind::Doublet.build(&p).unwrap();
-    assert!(matches!(
-        World::new(&p, &s),
-        Err(ModelError::Structure(StructureError::NoBonds(_)))
-    ));
+    let mut w = World::new(&p, &s).unwrap();
+    assert_eq!(w.bonds().len(), 0);
+    let warnings = w.take_warnings();
+    assert_eq!(warnings.len(), 1, "{warnings:?}");
+    assert!(warnings[0].contains("no bonds"), "{warnings:?}");
+    assert!(w.take_warnings().is_empty(), "drained");
     let overlapping = Structure {
         name: "overlap".into(),
         centres_m: vec![Vector3::zeros(), Vector3::new(3e-3, 0.0, 0.0)],

@@ -746,12 +746,10 @@ fn random_call_sequences_never_panic() {
 fn pair_searches_survive_absurd_scales() {
     let far = parse_structure_csv("0,0,-2.1e-3\n0,0,2.1e23\n", "far.csv", 2e-3).unwrap();
     assert_eq!(far.check_no_overlap(), Ok(()));
-    // No bond reaches the far particle: refused as a structure without bonds... or one bond
-    // with an explicit list, which then simulates (the neighbour grid spans 1e26 cells).
-    assert!(matches!(
-        far.bond_pairs(0.0),
-        Err(StructureError::NoBonds(_))
-    ));
+    // No bond reaches the far particle: a structure without bonds (accepted with a warning)...
+    // or one bond with an explicit list, which then simulates (the neighbour grid spans 1e26
+    // cells).
+    assert_eq!(far.bond_pairs(0.0), Ok(vec![]));
     let mut far_bonded = far.clone();
     far_bonded.bonds = Some(vec![(0, 1)]);
     let mut w = agglomerate_fmu::model::World::new(&Params::default(), &far_bonded).unwrap();

@@ -51,7 +51,8 @@ pub fn damping_ratio(restitution: f64) -> f64 {
 /// Force of one contact on body 2 (body 1 takes the opposite), and its rolling torque.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct ContactForce {
-    /// Normal force magnitude (N, >= 0), repulsive.
+    /// Normal force on body 2 along the normal (N): positive repulsive; slightly negative
+    /// only near the end of a damped impact, while the dashpot pulls.
     pub normal_n: f64,
     /// Total force on body 2 (N).
     pub force_on_2_n: Vector3<f64>,
@@ -104,9 +105,13 @@ impl ContactPair {
         let s_t = self.tangential_stiffness_n_m(overlap_m);
         let v_n = v_rel.dot(normal);
         let v_t = v_rel - normal * v_n;
-        // Normal part: Hertz spring plus dashpot against the normal relative velocity;
-        // never attractive.
-        let f_n = (self.hertz_normal_n(overlap_m) - self.dashpot_n_s_m(s_n) * v_n).max(0.0);
+        // Normal part: Hertz spring plus dashpot against the normal relative velocity. Not
+        // clipped at zero: near the end of a damped impact the dashpot pulls briefly while
+        // the bodies separate (as in LIGGGHTS with limitForce off). The 2 sqrt(5/6) dashpot
+        // reproduces the set restitution only so; clipped, e = 0.5 would give 0.550.
+        let f_n = self.hertz_normal_n(overlap_m) - self.dashpot_n_s_m(s_n) * v_n;
+        // Friction and rolling resistance scale with the compressive part only.
+        let f_press = f_n.max(0.0);
         // Tangential part: keep the history in the current tangent plane (same magnitude),
         // then add this step's tangential displacement.
         let h_norm = history.norm();
@@ -119,7 +124,7 @@ impl ContactPair {
         let eta_t = self.dashpot_n_s_m(s_t);
         let mut f_t = -(h * s_t) - v_t * eta_t;
         // Coulomb limit: when sliding, rescale the spring so that |F_t| = mu F_n.
-        let limit = self.friction * f_n;
+        let limit = self.friction * f_press;
         let ft_norm = f_t.norm();
         if ft_norm > limit {
             f_t *= if ft_norm > 0.0 { limit / ft_norm } else { 0.0 };
@@ -136,7 +141,7 @@ impl ContactPair {
             let w = w_rel - normal * w_rel.dot(normal);
             let wn = w.norm();
             if wn > 1e-12 {
-                rolling = -w * (self.rolling_friction * self.r_star_m * f_n / wn);
+                rolling = -w * (self.rolling_friction * self.r_star_m * f_press / wn);
             }
         }
         ContactForce {
@@ -232,44 +237,47 @@ mod tests {
         assert_eq!(f.rolling_torque_on_2_n_m, Vector3::zeros());
     }
 
-    /// A head-on collision with the dashpot returns the requested restitution (approximately:
-    /// the model's known small deviation aside).
+    /// A head-on collision with the dashpot returns the requested restitution, within 0.005
+    /// (the 1e-9 s step resolves the contact in about 2e4 steps). Catches a dashpot without
+    /// its sqrt(5/6) (e = 0.9 -> 0.891, 0.5 -> 0.466) and a normal force clipped at zero
+    /// (0.5 -> 0.55).
     #[test]
     fn restitution_is_reproduced() {
-        let e = 0.9;
-        let p = ContactPair {
-            beta: damping_ratio(e),
-            ..pair()
-        };
-        let n = Vector3::z();
-        // Body 2 approaches a fixed body 1 (m* = m2) at 0.1 m/s.
-        let m = p.m_star_kg;
-        let (mut x, mut v) = (0.0f64, -0.1f64);
-        let dt = 1e-9;
-        let mut h = Vector3::zeros();
-        loop {
-            let overlap = -x;
-            let f = if overlap > 0.0 {
-                p.evaluate(
-                    overlap,
-                    &n,
-                    &Vector3::new(0.0, 0.0, v),
-                    &Vector3::zeros(),
-                    &mut h,
-                    dt,
-                )
-                .force_on_2_n
-                .z
-            } else {
-                0.0
+        for e in [0.9, 0.5] {
+            let p = ContactPair {
+                beta: damping_ratio(e),
+                ..pair()
             };
-            v += f / m * dt;
-            x += v * dt;
-            if x > 0.0 && v > 0.0 {
-                break;
+            let n = Vector3::z();
+            // Body 2 approaches a fixed body 1 (m* = m2) at 0.1 m/s.
+            let m = p.m_star_kg;
+            let (mut x, mut v) = (0.0f64, -0.1f64);
+            let dt = 1e-9;
+            let mut h = Vector3::zeros();
+            loop {
+                let overlap = -x;
+                let f = if overlap > 0.0 {
+                    p.evaluate(
+                        overlap,
+                        &n,
+                        &Vector3::new(0.0, 0.0, v),
+                        &Vector3::zeros(),
+                        &mut h,
+                        dt,
+                    )
+                    .force_on_2_n
+                    .z
+                } else {
+                    0.0
+                };
+                v += f / m * dt;
+                x += v * dt;
+                if x > 0.0 && v > 0.0 {
+                    break;
+                }
             }
+            let got = v / 0.1;
+            assert!((got - e).abs() < 0.005, "set {e}, restitution {got}");
         }
-        let got = v / 0.1;
-        assert!((got - e).abs() < 0.03, "restitution {got}");
     }
 }

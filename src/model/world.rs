@@ -19,6 +19,12 @@ use super::platen::{PlatenPath, Platens};
 use super::{ModelError, Params};
 use crate::structure::{cluster_labels, Structure};
 
+/// Contact overlap, as a fraction of the smaller radius of the pair (a platen counts as
+/// infinite), beyond which the run warns once that Hertz theory is out of its range: at
+/// delta = 0.1 R the contact radius sqrt(R delta) is already 0.32 R, far from the small-strain
+/// contact Hertz assumes.
+pub const HERTZ_OVERLAP_WARNING_FRACTION: f64 = 0.1;
+
 /// Bonds per parallel work item; below twice this the bond loop runs on one thread.
 const BOND_CHUNK: usize = 1024;
 
@@ -144,6 +150,9 @@ pub struct World {
     dt_s: f64,
     time_s: f64,
     steps: u64,
+    /// True once the Hertz range warning (an overlap beyond
+    /// [`HERTZ_OVERLAP_WARNING_FRACTION`]) has been raised in this run.
+    overlap_warned: bool,
     /// Scratch buffer of per-bond actions (not state).
     #[serde(skip)]
     actions: Vec<BondAction>,
@@ -181,6 +190,7 @@ impl World {
         params.validate()?;
         structure.check_no_overlap()?;
         let pairs = structure.bond_pairs(params.bond_contact_radius_m)?;
+        let warnings = structure.connectivity_warnings(&pairs);
         let particles = Particles::new(
             &structure.centres_m,
             &structure.radii_m,
@@ -315,8 +325,9 @@ impl World {
             dt_s,
             time_s: 0.0,
             steps: 0,
+            overlap_warned: false,
             actions: Vec::new(),
-            warnings: Vec::new(),
+            warnings,
         };
         world.compute_forces(0.0);
         Ok(world)
@@ -703,6 +714,11 @@ impl World {
                 self.neighbors.history_m[k] = Vector3::zeros();
                 continue;
             }
+            if overlap > HERTZ_OVERLAP_WARNING_FRACTION * ri.min(rj) && !self.overlap_warned {
+                let what = format!("particles {i} and {j}");
+                self.warn_overlap(&what, overlap, ri.min(rj));
+            }
+            let p = &self.particles;
             let n = d / dist;
             let v_rel = (p.velocity_m_s[j] + p.angular_velocity_rad_s[j].cross(&(-n * rj)))
                 - (p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(n * ri)));
@@ -745,6 +761,14 @@ impl World {
         let platen_v = -Vector3::z() * self.platens.velocity_m_s;
         let mut top = 0.0;
         let mut bottom = 0.0;
+        // The first particle-platen overlap beyond the Hertz range (platen, particle,
+        // overlap, radius), warned about after the loop.
+        let mut large: Option<(&str, usize, f64, f64)> = None;
+        let limit = if self.overlap_warned {
+            f64::INFINITY
+        } else {
+            HERTZ_OVERLAP_WARNING_FRACTION
+        };
         let p = &mut self.particles;
         for i in 0..p.len() {
             let r = p.radius_m[i];
@@ -760,6 +784,14 @@ impl World {
             };
             // Bottom platen (body 1) under particle (body 2): normal +z.
             let ob = bottom_z - (z - r);
+            let ot = (z + r) - top_z;
+            if large.is_none() && ob.max(ot) > limit * r {
+                large = Some(if ob > ot {
+                    ("bottom", i, ob, r)
+                } else {
+                    ("top", i, ot, r)
+                });
+            }
             if ob > 0.0 {
                 let n = Vector3::z();
                 let v_rel = p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r));
@@ -778,7 +810,6 @@ impl World {
                 self.platens.bottom_history_m[i] = Vector3::zeros();
             }
             // Top platen (body 1) over particle (body 2): normal -z.
-            let ot = (z + r) - top_z;
             if ot > 0.0 {
                 let n = -Vector3::z();
                 let v_rel =
@@ -800,6 +831,25 @@ impl World {
         }
         self.platens.top_reaction_n = top;
         self.platens.bottom_reaction_n = bottom;
+        if let Some((platen, i, overlap, r)) = large {
+            self.warn_overlap(&format!("particle {i} and the {platen} platen"), overlap, r);
+        }
+    }
+
+    /// Raises the Hertz range warning, once per run.
+    fn warn_overlap(&mut self, what: &str, overlap_m: f64, radius_m: f64) {
+        if self.overlap_warned {
+            return;
+        }
+        self.overlap_warned = true;
+        self.warnings.push(format!(
+            "at t = {:.4e} s the contact of {what} overlaps by {overlap_m:.4e} m, {:.1} % of \
+             the radius {radius_m:.4e} m (more than {:.0} %): Hertz contact theory is out of its \
+             range, the contact forces are not reliable from here on (warned once per run)",
+            self.time_s,
+            100.0 * overlap_m / radius_m,
+            100.0 * HERTZ_OVERLAP_WARNING_FRACTION
+        ));
     }
 
     /// The observables of the current state.

@@ -135,6 +135,8 @@ pub(crate) fn parse_with_lines(
         return Err(StructureError::Empty(path.to_string()));
     }
     let n = centres_m.len();
+    // First line of every bond (unordered pair), so that a duplicate names both lines.
+    let mut first_line = std::collections::HashMap::new();
     for &(i, j, line_no) in &bonds {
         if i >= n || j >= n {
             return Err(err(
@@ -146,6 +148,12 @@ pub(crate) fn parse_with_lines(
             return Err(err(
                 line_no,
                 format!("bond {i},{j} joins a particle to itself"),
+            ));
+        }
+        if let Some(first) = first_line.insert((i.min(j), i.max(j)), line_no) {
+            return Err(err(
+                line_no,
+                format!("bond {i},{j} duplicates the bond on line {first}"),
             ));
         }
     }
@@ -216,6 +224,12 @@ mod tests {
         assert_eq!(line_of(parse("0,0,0\n0,0,1,-1\n").unwrap_err()), 2);
         assert_eq!(line_of(parse("0,0,0\n0,0,1\nbond,0,5\n").unwrap_err()), 3);
         assert_eq!(line_of(parse("0,0,0\nbond,0,x\n").unwrap_err()), 2);
+        // A duplicate bond (either order) names its own line and the first one.
+        let e = parse("0,0,0\n0,0,1\nbond,0,1\n# c\nbond,1,0\n").unwrap_err();
+        assert!(
+            e.to_string().contains("t.csv:5") && e.to_string().contains("line 3"),
+            "{e}"
+        );
         assert_eq!(line_of(parse("0,0,0\n0,0,inf\n").unwrap_err()), 2);
         let msg = parse("0,0,0\n0,abc,1\n").unwrap_err().to_string();
         assert!(msg.contains("t.csv:2") && msg.contains("abc"), "{msg}");

@@ -67,9 +67,6 @@ pub enum StructureError {
         /// The sum of their radii (m).
         sum_radii_m: f64,
     },
-    /// No bond could be created.
-    #[error("structure `{0}` has no bonds (check the bond contact radius)")]
-    NoBonds(String),
     /// An explicit bond names a particle that does not exist or bonds a particle to itself.
     #[error(
         "structure `{name}`: bond {bond} joins particles {i} and {j}, which is invalid ({reason})"
@@ -333,7 +330,9 @@ impl Structure {
     }
 
     /// The bond list: the explicit one, or every pair with centre distance at most twice the
-    /// contact radius (SPEC.md section 2). `contact_radius_m` = 0 selects the default.
+    /// contact radius (SPEC.md section 2). `contact_radius_m` = 0 selects the default. An
+    /// empty list is valid (unbonded particles interact by contact only);
+    /// [`Self::connectivity_warnings`] says so to the user.
     pub fn bond_pairs(&self, contact_radius_m: f64) -> Result<Vec<(usize, usize)>, StructureError> {
         let bonds = match &self.bonds {
             Some(list) => {
@@ -377,10 +376,56 @@ impl Structure {
                 )?
             }
         };
-        if bonds.is_empty() {
-            return Err(StructureError::NoBonds(self.name.clone()));
-        }
         Ok(bonds)
+    }
+
+    /// Warnings about how the particles are connected by `bonds` (the list from
+    /// [`Self::bond_pairs`]): no bond at all, particles without any bond (how many, and which,
+    /// 0-based), and more than one cluster (how many). Empty for one connected agglomerate.
+    pub fn connectivity_warnings(&self, bonds: &[(usize, usize)]) -> Vec<String> {
+        /// Most particle indices named in the loose-particle warning.
+        const MAX_NAMED: usize = 20;
+        let n = self.len();
+        if bonds.is_empty() {
+            return vec![format!(
+                "structure `{}` has no bonds (check the bond contact radius): its {n} particles \
+                 interact by contact only",
+                self.name
+            )];
+        }
+        let mut warnings = Vec::new();
+        let mut bonded = vec![false; n];
+        for &(i, j) in bonds {
+            bonded[i] = true;
+            bonded[j] = true;
+        }
+        let loose: Vec<usize> = (0..n).filter(|&i| !bonded[i]).collect();
+        if !loose.is_empty() {
+            let mut names: Vec<String> = loose
+                .iter()
+                .take(MAX_NAMED)
+                .map(|i| i.to_string())
+                .collect();
+            if loose.len() > MAX_NAMED {
+                names.push(format!("and {} more", loose.len() - MAX_NAMED));
+            }
+            warnings.push(format!(
+                "structure `{}`: {} of {n} particles have no bond (0-based particle {}: {})",
+                self.name,
+                loose.len(),
+                if loose.len() == 1 { "index" } else { "indices" },
+                names.join(", ")
+            ));
+        }
+        let clusters = count_clusters(n, bonds.iter().copied());
+        if clusters > 1 {
+            warnings.push(format!(
+                "structure `{}` consists of {clusters} separate clusters (groups of particles \
+                 not bonded to each other), not one agglomerate",
+                self.name
+            ));
+        }
+        warnings
     }
 }
 
@@ -442,6 +487,81 @@ mod tests {
             StructureKind::parse("a.csv", Some(Path::new("/r"))).unwrap(),
             StructureKind::File(PathBuf::from("/r/a.csv"))
         );
+    }
+
+    fn block(centres: &[[f64; 3]], bonds: Option<Vec<(usize, usize)>>) -> Structure {
+        Structure {
+            name: "t".into(),
+            centres_m: centres
+                .iter()
+                .map(|c| Vector3::new(c[0], c[1], c[2]))
+                .collect(),
+            radii_m: vec![1.0; centres.len()],
+            bonds,
+            default_contact_radius_m: 1.25,
+        }
+    }
+
+    /// Bonding rule: distance <= 2 x 1.25 = 2.5 bonds. Four particles on a line at x = 0, 2.25,
+    /// 4.5 (a chain of two bonds) and a loose one at x = 10.
+    #[test]
+    fn connectivity_warnings_name_counts_and_particles() {
+        let s = block(
+            &[
+                [0.0, 0.0, 0.0],
+                [2.25, 0.0, 0.0],
+                [4.5, 0.0, 0.0],
+                [10.0, 0.0, 0.0],
+            ],
+            None,
+        );
+        let bonds = s.bond_pairs(0.0).unwrap();
+        assert_eq!(bonds, vec![(0, 1), (1, 2)]);
+        let w = s.connectivity_warnings(&bonds);
+        assert_eq!(w.len(), 2, "{w:?}");
+        assert!(
+            w[0].contains("1 of 4 particles have no bond") && w[0].contains("index: 3"),
+            "{w:?}"
+        );
+        assert!(w[1].contains("2 separate clusters"), "{w:?}");
+        // Two bonded pairs, nobody loose: only the cluster warning.
+        let s = block(
+            &[
+                [0.0, 0.0, 0.0],
+                [2.25, 0.0, 0.0],
+                [10.0, 0.0, 0.0],
+                [12.25, 0.0, 0.0],
+            ],
+            None,
+        );
+        let w = s.connectivity_warnings(&s.bond_pairs(0.0).unwrap());
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(w[0].contains("2 separate clusters"), "{w:?}");
+        // No bond at all: one warning, not one per particle.
+        let s = block(&[[0.0, 0.0, 0.0], [3.0, 0.0, 0.0], [6.0, 0.0, 0.0]], None);
+        let bonds = s.bond_pairs(0.0).unwrap();
+        assert!(bonds.is_empty());
+        let w = s.connectivity_warnings(&bonds);
+        assert_eq!(w.len(), 1, "{w:?}");
+        assert!(
+            w[0].contains("no bonds") && w[0].contains("3 particles"),
+            "{w:?}"
+        );
+        // One connected chain: silent.
+        let s = block(&[[0.0, 0.0, 0.0], [2.25, 0.0, 0.0], [4.5, 0.0, 0.0]], None);
+        assert!(s
+            .connectivity_warnings(&s.bond_pairs(0.0).unwrap())
+            .is_empty());
+        // Many loose particles: the first 20 are named, then a count.
+        let mut c: Vec<[f64; 3]> = vec![[0.0, 0.0, 0.0], [2.25, 0.0, 0.0]];
+        c.extend((0..25).map(|k| [100.0 + 10.0 * k as f64, 0.0, 0.0]));
+        let s = block(&c, None);
+        let w = s.connectivity_warnings(&s.bond_pairs(0.0).unwrap());
+        assert!(
+            w[0].contains("25 of 27") && w[0].contains("21, and 5 more"),
+            "{w:?}"
+        );
+        assert!(w[1].contains("26 separate clusters"), "{w:?}");
     }
 
     #[test]

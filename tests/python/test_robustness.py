@@ -238,7 +238,6 @@ def test_invalid_integer_and_string_parameters_are_refused(fmu_path):
     [
         ({"structure": "doublet", "time_step": 1e-3}, ["time_step = 1e-3 s", "critical"]),
         ({"structure": "cubic_tetrahedral", "particle_radius": 3e-3}, ["overlap"]),
-        ({"structure": "cubic_tetrahedral", "bond_contact_radius": 1e-4}, ["no bonds"]),
     ],
 )
 def test_parameters_that_only_fail_together_fail_at_initialization(fmu_path, params, texts):
@@ -281,9 +280,9 @@ def bad_structure_files(tmp_path: Path):
     overlap = tmp_path / "overlap.csv"
     overlap.write_text("0,0,-1e-3\n0,0,1e-3\n")
     cases.append((overlap, [f"{overlap}:2", "overlaps the particle on line 1"]))
-    far = tmp_path / "no_bonds.csv"
-    far.write_text("0,0,-5e-3\n0,0,5e-3\n")
-    cases.append((far, [str(far), "no bonds"]))
+    duplicate = tmp_path / "duplicate.csv"
+    duplicate.write_text("0,0,-2.1e-3\n0,0,2.1e-3\nbond,0,1\nbond,1,0\n")
+    cases.append((duplicate, [f"{duplicate}:4", "duplicates the bond on line 3"]))
     empty = tmp_path / "empty.csv"
     empty.write_text("# nothing\n\n")
     cases.append((empty, [str(empty), "no particles"]))
