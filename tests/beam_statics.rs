@@ -2,7 +2,6 @@
 //! chain of n bonds as a cantilever, under static end loads, solved to equilibrium by
 //! dynamic relaxation (mass-proportional damping). Tolerance 0.5 %.
 
-use agglomerate_fmu::model::bond::BeamSection;
 use agglomerate_fmu::model::{Constraint, Params, PlatenPath, World};
 use agglomerate_fmu::structure::Structure;
 use nalgebra::Vector3;
@@ -30,13 +29,28 @@ fn chain(n: usize, damping_per_s: f64) -> (World, Params) {
     (w, params)
 }
 
-fn section(p: &Params, length_m: f64) -> BeamSection {
-    BeamSection {
-        length_m,
-        radius_m: p.bond_radius_multiplier * p.particle_radius_m,
-        youngs_modulus_pa: p.bond_youngs_modulus_pa,
-        shear_modulus_pa: p.bond_shear_modulus_pa(),
-        shear_coefficient: p.bond_shear_coefficient,
+/// The reference bond section, every value typed from SPEC.md sections 1 and 2 (not from
+/// the code's helpers): E_b = 136 MPa, nu_b = 0.4 so G_b = E_b / (2 (1 + 0.4)) = E_b / 2.8,
+/// r_b = 0.65 x 2 mm = 1.3 mm, kappa = 0.9; A = pi r_b^2, I = pi r_b^4 / 4, J = 2 I.
+struct Section {
+    e: f64,
+    g: f64,
+    a: f64,
+    i: f64,
+    j: f64,
+    kappa: f64,
+}
+
+fn section() -> Section {
+    let r_b: f64 = 1.3e-3;
+    let i = std::f64::consts::PI * r_b.powi(4) / 4.0;
+    Section {
+        e: 136e6,
+        g: 136e6 / 2.8,
+        a: std::f64::consts::PI * r_b * r_b,
+        i,
+        j: 2.0 * i,
+        kappa: 0.9,
     }
 }
 
@@ -78,8 +92,8 @@ fn rel(got: f64, expect: f64) -> f64 {
 
 #[test]
 fn single_bond_axial_and_torsion() {
-    let (mut w, p) = chain(1, 3e4);
-    let s = section(&p, L_B);
+    let (mut w, _) = chain(1, 3e4);
+    let s = section();
     let force = 0.05;
     let (u, _) = relax(
         &mut w,
@@ -88,7 +102,7 @@ fn single_bond_axial_and_torsion() {
         0.02,
     );
     // Axial: u = P L / (E A).
-    let expect = force * L_B / (s.youngs_modulus_pa * s.area_m2());
+    let expect = force * L_B / (s.e * s.a);
     assert!(rel(u.x, expect) < 0.005, "axial {} vs {}", u.x, expect);
 
     let (mut w, _) = chain(1, 3e4);
@@ -100,7 +114,7 @@ fn single_bond_axial_and_torsion() {
         0.02,
     );
     // Torsion: phi = T L / (G J).
-    let expect = torque * L_B / (s.shear_modulus_pa * s.polar_m4());
+    let expect = torque * L_B / (s.g * s.j);
     assert!(
         rel(phi.x, expect) < 0.005,
         "torsion {} vs {}",
@@ -114,16 +128,10 @@ fn single_bond_axial_and_torsion() {
 #[test]
 fn cantilever_tip_load() {
     for (n, damping, duration) in [(1usize, 3e4, 0.02), (3, 6e3, 0.08), (6, 2e3, 0.25)] {
-        let (mut w, p) = chain(n, damping);
+        let (mut w, _) = chain(n, damping);
         let l = n as f64 * L_B;
-        let s = section(&p, l);
-        let (e, g, a, i, kappa) = (
-            s.youngs_modulus_pa,
-            s.shear_modulus_pa,
-            s.area_m2(),
-            s.inertia_m4(),
-            s.shear_coefficient,
-        );
+        let s = section();
+        let (e, g, a, i, kappa) = (s.e, s.g, s.a, s.i, s.kappa);
         // Small enough that the response is linear: deflection about 1e-4 L.
         let load = 1e-4 * l / (l.powi(3) / (3.0 * e * i) + l / (kappa * g * a));
         let (u, theta) = relax(

@@ -10,7 +10,8 @@ use agglomerate_fmu::structure::StructureKind;
 fn closed_form_u(p: &Params, f_n: f64) -> f64 {
     let e_star = 1.0
         / ((1.0 - p.particle_poisson_ratio.powi(2)) / p.particle_youngs_modulus_pa
-            + (1.0 - p.platen_poisson_ratio.powi(2)) / p.platen_youngs_modulus_pa());
+            + (1.0 - p.platen_poisson_ratio.powi(2))
+                / (2.0 * p.platen_shear_modulus_pa * (1.0 + p.platen_poisson_ratio)));
     let r = p.particle_radius_m;
     // Hertz sphere-plane approach for force F (inverse of F = 4/3 E* sqrt(R) d^1.5).
     let hertz = (9.0 * f_n * f_n / (16.0 * r * e_star * e_star)).cbrt();
