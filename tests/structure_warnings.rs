@@ -108,7 +108,7 @@ fn hertz_range_warning_once_per_run() {
     assert!(
         warnings[0].contains("particles 0 and 1")
             && warnings[0].contains("Hertz")
-            && warnings[0].contains("more than 10 %"),
+            && warnings[0].contains("more than 0.1)"),
         "{warnings:?}"
     );
     // One sphere alone between the platens: two platen contacts share 1 mm, 0.5 mm each

@@ -843,12 +843,12 @@ impl World {
         }
         self.overlap_warned = true;
         self.warnings.push(format!(
-            "at t = {:.4e} s the contact of {what} overlaps by {overlap_m:.4e} m, {:.1} % of \
-             the radius {radius_m:.4e} m (more than {:.0} %): Hertz contact theory is out of its \
-             range, the contact forces are not reliable from here on (warned once per run)",
+            "at t = {:.4e} s the contact of {what} overlaps by {overlap_m:.4e} m, {:.3} times \
+             the radius {radius_m:.4e} m (more than {HERTZ_OVERLAP_WARNING_FRACTION}): Hertz \
+             contact theory is out of its range, the contact forces are not reliable from here \
+             on (warned once per run)",
             self.time_s,
-            100.0 * overlap_m / radius_m,
-            100.0 * HERTZ_OVERLAP_WARNING_FRACTION
+            overlap_m / radius_m,
         ));
     }
 
