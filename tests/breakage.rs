@@ -10,10 +10,12 @@ fn tension_beyond_strength_breaks_for_good() {
     let p = Params::default();
     let mut w = World::new(&p, &doublet(2e-3, 0.25e-3)).unwrap();
     w.set_platens_enabled(false);
-    let c = w.bonds().coefficients[0];
+    // Typed from SPEC.md: r_b = 1.3 mm, A = pi r_b^2, axial stiffness E_b A / L_b with
+    // E_b = 136 MPa and L_b = 4.25 mm (not the code's coefficients).
     let area = std::f64::consts::PI * (1.3e-3f64).powi(2);
-    // Just below the tensile strength: intact, stress = N / A.
-    let below = 0.99 * p.bond_tensile_strength_pa * area / c.axial_n_m;
+    let axial_n_m = 136e6 * area / 4.25e-3;
+    // Just below the tensile strength (10 MPa): intact, stress = N / A.
+    let below = 0.99 * 10e6 * area / axial_n_m;
     w.particles_mut().position_m[1] += Vector3::new(0.0, 0.0, below);
     w.evaluate_forces();
     let o = w.observables();
