@@ -196,6 +196,19 @@ impl LocalLoads {
     }
 }
 
+impl BondStresses {
+    /// Quadratic mean sqrt((sigma_Cmax^2 + sigma_Tmax^2 + tau_max^2) / 3) (Pa): the bond
+    /// stress of the published study's Figure 18 (bond stress maps). The signed values are
+    /// squared, so a sigma_Tmax that is negative (a bond in pure compression) still counts.
+    pub fn quadratic_mean_pa(&self) -> f64 {
+        ((self.compressive_pa * self.compressive_pa
+            + self.tensile_pa * self.tensile_pa
+            + self.shear_pa * self.shear_pa)
+            / 3.0)
+            .sqrt()
+    }
+}
+
 /// The global loads a bond applies to its two particles (restoring the undeformed beam).
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct BondAction {
@@ -435,6 +448,20 @@ pub fn bond_strain(length_m: f64, current_length_m: f64) -> f64 {
     (length_m - current_length_m).abs() / length_m
 }
 
+/// Printed gap of a bond l = L_b - r_i - r_j (m): the free length of bond material between
+/// the two particle surfaces (0.25 mm in the cube of the reference study).
+pub fn bond_gap_m(length_m: f64, radius_i_m: f64, radius_j_m: f64) -> f64 {
+    length_m - radius_i_m - radius_j_m
+}
+
+/// Gap strain |L - L_now| / l (1): the change of centre distance over the printed gap
+/// l = L_b - r_i - r_j instead of over L_b (eq. 12 of the reference study divides by L_b).
+/// The particles are rigid, so the whole change of centre distance is taken up by the gap.
+/// `None` for a bond without a gap (l <= 0: its particles touch or overlap at build time).
+pub fn bond_gap_strain(length_m: f64, current_length_m: f64, gap_m: f64) -> Option<f64> {
+    (gap_m > 0.0).then(|| (length_m - current_length_m).abs() / gap_m)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -593,5 +620,37 @@ mod tests {
         assert!(fails(&s, 1.0, 1e12, 1e12));
         assert!(!fails(&s, 1e12, 1e12, 1e12));
         assert!((bond_strain(2.0, 1.9) - 0.05).abs() < 1e-12);
+    }
+
+    /// Hand values: the stresses 3, -4 and 5 Pa give sqrt((9 + 16 + 25) / 3) = sqrt(50/3)
+    /// = 4.0824829 Pa; a wrong normalisation (sum, no root, mean of magnitudes 4) is caught.
+    #[test]
+    fn quadratic_mean_stress_hand_value() {
+        let s = BondStresses {
+            compressive_pa: 3.0,
+            tensile_pa: -4.0,
+            shear_pa: 5.0,
+        };
+        assert!((s.quadratic_mean_pa() - 4.082_482_904_638_63).abs() < 1e-12);
+        let zero = BondStresses::default();
+        assert_eq!(zero.quadratic_mean_pa(), 0.0);
+    }
+
+    /// Hand values for the cube's bond (SPEC.md: L_b = 4.25 mm, r = 2 mm): gap 0.25 mm; a
+    /// shortening by 0.025 mm is 10 % of the gap and 0.588 % of L_b (factor L_b / l = 17).
+    #[test]
+    fn gap_strain_hand_values() {
+        let gap = bond_gap_m(4.25e-3, 2e-3, 2e-3);
+        assert!((gap - 0.25e-3).abs() < 1e-15);
+        let e_gap = bond_gap_strain(4.25e-3, 4.225e-3, gap).unwrap();
+        assert!((e_gap - 0.1).abs() < 1e-12, "{e_gap}");
+        let e_lb = bond_strain(4.25e-3, 4.225e-3);
+        assert!((e_lb - 0.025 / 4.25).abs() < 1e-12);
+        // stretching counts alike (absolute value)
+        assert!((bond_gap_strain(4.25e-3, 4.275e-3, gap).unwrap() - 0.1).abs() < 1e-12);
+        // unequal particles: l = 4.6 - 2.1 - 2.2 = 0.3 mm
+        assert!((bond_gap_m(4.6e-3, 2.1e-3, 2.2e-3) - 0.3e-3).abs() < 1e-15);
+        assert_eq!(bond_gap_strain(4.0e-3, 3.9e-3, 0.0), None);
+        assert_eq!(bond_gap_strain(4.0e-3, 3.9e-3, -1e-4), None);
     }
 }

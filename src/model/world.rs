@@ -10,7 +10,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::bond::{
-    self, bond_strain, fails, reference_frame, BeamSection, BondAction, Bonds, LocalLoads,
+    self, bond_gap_m, bond_gap_strain, bond_strain, fails, reference_frame, BeamSection,
+    BondAction, Bonds, LocalLoads,
 };
 use super::contact::{damping_ratio, effective_shear, effective_youngs, harmonic, ContactPair};
 use super::neighbor::NeighborList;
@@ -61,6 +62,14 @@ pub struct Observables {
     pub fragments: usize,
     /// Mass of the largest fragment over the total particle mass (1).
     pub largest_fragment_mass_fraction: f64,
+    /// Largest gap strain |L - L_now| / l over intact bonds, with the printed gap
+    /// l = L - r_i - r_j (1); bonds without a gap (l <= 0) are left out.
+    pub max_bond_gap_strain: f64,
+    /// Mean gap strain |L - L_now| / l over intact bonds with a gap (1).
+    pub mean_bond_gap_strain: f64,
+    /// Largest quadratic-mean bond stress sqrt((sigma_Cmax^2 + sigma_Tmax^2 + tau_max^2) / 3)
+    /// over intact bonds (Pa), the bond stress of the reference study's Figure 18.
+    pub max_quadratic_mean_bond_stress_pa: f64,
 }
 
 /// Per-bond state for export.
@@ -84,6 +93,12 @@ pub struct BondReport {
     pub tensile_stress_pa: f64,
     /// tau_max (Pa).
     pub shear_stress_pa: f64,
+    /// Printed gap l = L - r_i - r_j (m).
+    pub gap_m: f64,
+    /// Gap strain |L - L_now| / l (1); `None` without a gap (l <= 0).
+    pub gap_strain: Option<f64>,
+    /// Quadratic-mean stress sqrt((sigma_Cmax^2 + sigma_Tmax^2 + tau_max^2) / 3) (Pa).
+    pub quadratic_mean_stress_pa: f64,
     /// Local end loads.
     pub loads: LocalLoads,
 }
@@ -813,6 +828,7 @@ impl World {
             ..Observables::default()
         };
         let mut first = true;
+        let mut gapped = 0usize;
         for k in 0..self.bonds.len() {
             if !self.bonds.intact[k] {
                 o.broken_bonds += 1;
@@ -828,6 +844,18 @@ impl World {
             o.total_tensile_bond_stress_pa += s.tensile_pa;
             o.total_shear_bond_stress_pa += s.shear_pa;
             o.mean_bond_strain += strain;
+            o.max_quadratic_mean_bond_stress_pa = o
+                .max_quadratic_mean_bond_stress_pa
+                .max(s.quadratic_mean_pa());
+            if let Some(e) = bond_gap_strain(
+                self.bonds.section[k].length_m,
+                self.bonds.current_length_m[k],
+                self.bond_gap_m(k),
+            ) {
+                gapped += 1;
+                o.mean_bond_gap_strain += e;
+                o.max_bond_gap_strain = o.max_bond_gap_strain.max(e);
+            }
             if first {
                 o.max_compressive_bond_stress_pa = s.compressive_pa;
                 o.max_tensile_bond_stress_pa = s.tensile_pa;
@@ -847,6 +875,9 @@ impl World {
         o.largest_fragment_mass_fraction = largest;
         if o.intact_bonds > 0 {
             o.mean_bond_strain /= o.intact_bonds as f64;
+            if gapped > 0 {
+                o.mean_bond_gap_strain /= gapped as f64;
+            }
             o.peak_bond_stress_pa = o
                 .max_compressive_bond_stress_pa
                 .max(o.max_tensile_bond_stress_pa)
@@ -861,6 +892,7 @@ impl World {
             .map(|k| {
                 let b = &self.bonds;
                 let s = b.loads[k].stresses(b.section[k].radius_m);
+                let gap_m = self.bond_gap_m(k);
                 BondReport {
                     i: b.ends[k].0 as usize,
                     j: b.ends[k].1 as usize,
@@ -871,10 +903,27 @@ impl World {
                     compressive_stress_pa: s.compressive_pa,
                     tensile_stress_pa: s.tensile_pa,
                     shear_stress_pa: s.shear_pa,
+                    gap_m,
+                    gap_strain: bond_gap_strain(
+                        b.section[k].length_m,
+                        b.current_length_m[k],
+                        gap_m,
+                    ),
+                    quadratic_mean_stress_pa: s.quadratic_mean_pa(),
                     loads: b.loads[k],
                 }
             })
             .collect()
+    }
+
+    /// Printed gap l = L - r_i - r_j of bond `k` (m).
+    fn bond_gap_m(&self, k: usize) -> f64 {
+        let (i, j) = self.bonds.ends[k];
+        bond_gap_m(
+            self.bonds.section[k].length_m,
+            self.particles.radius_m[i as usize],
+            self.particles.radius_m[j as usize],
+        )
     }
 
     /// Per-particle state.
