@@ -501,6 +501,27 @@ pub static VARIABLES: &[Variable] = &[
         "1",
         "Mass of the largest fragment over the total particle mass"
     ),
+    real_output!(
+        118,
+        "max_bond_gap_strain",
+        max_bond_gap_strain,
+        "1",
+        "Largest bond gap strain |L - L_now| / l over intact bonds, l = L - r_i - r_j the printed gap between the particle surfaces"
+    ),
+    real_output!(
+        119,
+        "mean_bond_gap_strain",
+        mean_bond_gap_strain,
+        "1",
+        "Mean bond gap strain |L - L_now| / l over intact bonds (0 without intact bonds)"
+    ),
+    real_output!(
+        120,
+        "max_quadratic_mean_bond_stress",
+        max_quadratic_mean_bond_stress_pa,
+        "Pa",
+        "Largest quadratic-mean bond stress sqrt((sigma_Cmax^2 + sigma_Tmax^2 + tau_max^2) / 3) over intact bonds"
+    ),
     // --- parameters ---
     Variable {
         name: "structure",

@@ -24,6 +24,8 @@ NEW_OUTPUTS = [
     "fragments",
     "largest_fragment_mass_fraction",
 ]
+# Issue 12: the strain over the printed gap and the quadratic-mean stress of Figure 18.
+GAP_OUTPUTS = ["max_bond_strain", "max_bond_gap_strain", "mean_bond_gap_strain"]
 
 
 @pytest.fixture(scope="module")
@@ -40,7 +42,15 @@ def run(fmu_path, tmp_path_factory):
         input=ramp_input(0.1e-3, speed_m_per_s=2e-3),
         stop_time=0.06,  # the ramp ends at 50 ms; fmpy's input lags one step
         output_interval=1e-3,
-        output=["applied_displacement", "reaction_force", "intact_bonds", *NEW_OUTPUTS],
+        output=[
+            "applied_displacement",
+            "reaction_force",
+            "intact_bonds",
+            *NEW_OUTPUTS,
+            *GAP_OUTPUTS,
+            "max_quadratic_mean_bond_stress",
+            "peak_bond_stress",
+        ],
     )
     return result, out
 
@@ -53,6 +63,26 @@ def test_new_outputs_are_reported(run):
     assert np.all(result["largest_fragment_mass_fraction"] == 1.0)
     assert result["total_compressive_bond_stress"][-1] > result["total_compressive_bond_stress"][1]
     assert np.all(np.isfinite(result["mean_bond_strain"]))
+
+
+def test_gap_strain_outputs_are_the_lb_strains_times_lb_over_l(run):
+    """Every bond of the cube has L_b = 4.25 mm and l = 4.25 - 2 - 2 = 0.25 mm (SPEC.md), so
+    the gap strain is the eq. 12 strain times L_b / l = 17, bond by bond, hence for the max
+    and the mean alike (rtol 1e-9: the lattice's bond lengths carry round-off)."""
+    result, _ = run
+    k = slice(1, None)  # the first row is before any displacement (all strains 0)
+    assert np.all(result["max_bond_strain"][k] > 0)
+    np.testing.assert_allclose(
+        result["max_bond_gap_strain"][k], 17.0 * result["max_bond_strain"][k], rtol=1e-9
+    )
+    np.testing.assert_allclose(
+        result["mean_bond_gap_strain"][k], 17.0 * result["mean_bond_strain"][k], rtol=1e-9
+    )
+    # Per bond sqrt((C^2 + T^2 + tau^2) / 3) lies between max(|C|, |T|, tau) / sqrt(3) and
+    # that max, so its maximum over bonds lies between peak_bond_stress / sqrt(3) and it.
+    qm, peak = result["max_quadratic_mean_bond_stress"][k], result["peak_bond_stress"][k]
+    assert np.all(qm >= peak / np.sqrt(3.0) * (1 - 1e-12))
+    assert np.all(qm <= peak * (1 + 1e-12))
 
 
 def test_paraview_series(run):
