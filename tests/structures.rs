@@ -59,7 +59,7 @@ fn spherical_counts_are_stable_for_a_seed() {
 }
 
 /// Bond count of `spherical_random` with seed 1 (printed by the test above).
-const SPHERICAL_SEED1_BONDS: usize = 423;
+const SPHERICAL_SEED1_BONDS: usize = 425;
 
 /// Force at u = 0.5 mm of the cubic agglomerate at a platen speed (m/s).
 fn cubic_force_at_half_mm(speed: f64) -> (f64, u64) {

@@ -1,5 +1,6 @@
 //! The random spherical agglomerate of SPEC.md section 7: a seeded centripetal packing of
-//! 120 particles, then spread apart uniformly to a 0.25 mm mean surface gap.
+//! 120 particles, then spread apart uniformly to a 0.25 mm mean surface gap of the bonded
+//! pairs.
 
 use nalgebra::Vector3;
 use rand::{RngExt, SeedableRng};
@@ -9,7 +10,7 @@ use super::{count_clusters, pairs_within, Structure, StructureError, SPHERICAL_C
 
 /// Number of particles of the reference spherical agglomerate.
 pub const SPHERICAL_PARTICLES: usize = 120;
-/// Target mean surface gap of touching neighbours after spreading (m).
+/// Target mean surface gap of the bonded pairs after spreading (m).
 pub const SPHERICAL_MEAN_GAP_M: f64 = 0.25e-3;
 /// Diameter of the spherical container of the packing, in particle radii (25 mm for 2 mm
 /// particles, SPEC.md section 7).
@@ -24,7 +25,8 @@ const TOUCH_TOLERANCE: f64 = 0.02;
 /// particle a little toward the centroid, then separates overlapping pairs (Gauss-Seidel
 /// sweeps), with a shrinking step, which ends in a dense random cluster where every
 /// particle rests on its inner neighbours. Spreading: positions are scaled about the
-/// centroid so that the mean surface gap of touching pairs is 0.25 mm.
+/// centroid so that the mean surface gap of the pairs closer than twice the contact radius
+/// (the bonded pairs) is 0.25 mm.
 pub fn spherical_random(radius_m: f64, seed: u64) -> Result<Structure, StructureError> {
     let n = SPHERICAL_PARTICLES;
     let r = radius_m;
@@ -62,9 +64,22 @@ pub fn spherical_random(radius_m: f64, seed: u64) -> Result<Structure, Structure
     for q in p.iter_mut() {
         *q -= c;
     }
-    let touching: Vec<f64> = pairs_within(&p, 2.0 * r * (1.0 + TOUCH_TOLERANCE))
+    // Spreading: positions scaled about the centroid by the factor s at which the mean
+    // surface gap of the pairs that will be bonded (centre distance below twice the contact
+    // radius, as `bond_pairs` decides) is the target 0.25 mm (the published protocol: repel
+    // until the average gap is 0.25 mm, then bond the pairs closer than 4.6 mm). The pair set
+    // changes with s, so s is found by bisection between s = 1 (the packing, gaps >= 0) and
+    // the factor that gives the touching pairs alone a 0.25 mm mean gap (the bonded pairs
+    // then include wider ones, so their mean gap is larger than the target).
+    let cutoff = 2.0 * SPHERICAL_CONTACT_RADIUS_M;
+    let candidates: Vec<f64> = pairs_within(&p, cutoff)
         .into_iter()
         .map(|(i, j)| (p[j] - p[i]).norm())
+        .collect();
+    let touching: Vec<f64> = candidates
+        .iter()
+        .copied()
+        .filter(|&d| d < 2.0 * r * (1.0 + TOUCH_TOLERANCE))
         .collect();
     if touching.is_empty() {
         return Err(StructureError::Generation {
@@ -73,8 +88,35 @@ pub fn spherical_random(radius_m: f64, seed: u64) -> Result<Structure, Structure
         });
     }
     let mean_d = touching.iter().sum::<f64>() / touching.len() as f64;
-    // Uniform spreading: mean gap (s d - 2 r) over touching pairs equals the target.
-    let s = (2.0 * r + SPHERICAL_MEAN_GAP_M) / mean_d;
+    // Mean gap (m) of the pairs bonded after scaling by `s`; +inf if none would be bonded.
+    let bonded_mean_gap = |s: f64| {
+        let (sum, count) = candidates
+            .iter()
+            .filter(|&&d| s * d < cutoff)
+            .fold((0.0, 0usize), |(sum, n), &d| (sum + s * d - 2.0 * r, n + 1));
+        if count == 0 {
+            f64::INFINITY
+        } else {
+            sum / count as f64
+        }
+    };
+    let (mut lo, mut hi) = (1.0, (2.0 * r + SPHERICAL_MEAN_GAP_M) / mean_d);
+    let s = if bonded_mean_gap(lo) < SPHERICAL_MEAN_GAP_M
+        && bonded_mean_gap(hi) >= SPHERICAL_MEAN_GAP_M
+    {
+        // 60 halvings: the bracket (under 15 % wide) shrinks below 1e-18, far under round-off.
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if bonded_mean_gap(mid) < SPHERICAL_MEAN_GAP_M {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        hi
+    } else {
+        hi
+    };
     for q in p.iter_mut() {
         *q *= s;
     }
