@@ -111,9 +111,17 @@ fn axes<'a, 'b>(
 
 /// The legend of the series drawn so far, upper left.
 fn legend<'a, 'b: 'a>(path: &Path, chart: &mut Chart<'a, 'b>) -> Result<(), PlotError> {
+    legend_at(path, chart, SeriesLabelPosition::UpperLeft)
+}
+
+fn legend_at<'a, 'b: 'a>(
+    path: &Path,
+    chart: &mut Chart<'a, 'b>,
+    position: SeriesLabelPosition,
+) -> Result<(), PlotError> {
     chart
         .configure_series_labels()
-        .position(SeriesLabelPosition::UpperLeft)
+        .position(position)
         .background_style(WHITE.mix(0.85))
         .border_style(BLACK)
         .draw()
@@ -233,6 +241,100 @@ pub fn stacked_chart(
     let (upper, lower) = root.split_vertically(360);
     for (area, (y_label, series)) in [(upper, top), (lower, bottom)] {
         line_panel(path, &area, None, x_label, y_label, series)?;
+    }
+    root.present().map_err(|e| err(path, e))
+}
+
+/// A median line with its 10-90 % band (filled) and optional further lines, one axes.
+pub fn band_chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    band: (&str, &[(f64, f64, f64, f64)]),
+    lines: &[Series],
+) -> Result<(), PlotError> {
+    let (name, rows) = band;
+    let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let (x0, x1, y0, y1) = bounds(
+        rows.iter()
+            .flat_map(|&(x, lo, _, hi)| [(x, lo), (x, hi)])
+            .chain(lines.iter().flat_map(|(_, p)| p.iter().copied())),
+    );
+    let mut chart = axes(path, &root, Some(title), x0..x1, y0..y1, x_label, y_label)?;
+    let c = colour(0);
+    let polygon: Vec<(f64, f64)> = rows
+        .iter()
+        .map(|&(x, lo, _, _)| (x, lo))
+        .chain(rows.iter().rev().map(|&(x, _, _, hi)| (x, hi)))
+        .collect();
+    chart
+        .draw_series(std::iter::once(Polygon::new(polygon, c.mix(0.25).filled())))
+        .map_err(|e| err(path, e))?
+        .label(format!("{name}: 10-90 % band"))
+        .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 24, y + 5)], c.mix(0.25).filled()));
+    chart
+        .draw_series(LineSeries::new(
+            rows.iter().map(|&(x, _, m, _)| (x, m)),
+            c.stroke_width(2),
+        ))
+        .map_err(|e| err(path, e))?
+        .label(format!("{name}: median"))
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
+    for (k, (label, points)) in lines.iter().enumerate() {
+        let color = colour(k + 1);
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().copied(),
+                color.stroke_width(2),
+            ))
+            .map_err(|e| err(path, e))?
+            .label(*label)
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
+            });
+    }
+    legend(path, &mut chart)?;
+    root.present().map_err(|e| err(path, e))
+}
+
+/// One scatter panel: x-axis label, legend label, points.
+pub type ScatterPanel<'a> = (&'a str, &'a str, Vec<(f64, f64)>);
+
+/// A grid of scatter panels sharing the y quantity: one panel per (x label, points); the
+/// legend label of each panel is given with it (the study's: the correlation coefficient).
+pub fn scatter_grid(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    panels: &[ScatterPanel],
+) -> Result<(), PlotError> {
+    let cols = 2;
+    let rows = panels.len().div_ceil(cols);
+    let root = SVGBackend::new(path, (1000, 380 * rows as u32 + 40)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| err(path, e))?;
+    let areas = root.split_evenly((rows, cols));
+    for (area, (x_label, label, points)) in areas.iter().zip(panels) {
+        let (mut x0, x1, _, y1) = bounds(points.iter().copied());
+        let xmin = points.iter().map(|p| p.0).fold(f64::INFINITY, f64::min);
+        let pad = 0.05 * (x1 - xmin).max(1e-12);
+        x0 = x0.max(xmin - pad);
+        let ymin = points.iter().map(|p| p.1).fold(f64::INFINITY, f64::min);
+        // Room under the points for the legend.
+        let y0 = (ymin - 0.2 * (y1 - ymin)).max(0.0);
+        let mut chart = axes(path, area, None, x0..x1 + pad, y0..y1, x_label, y_label)?;
+        let c = colour(0);
+        chart
+            .draw_series(points.iter().map(|&p| Circle::new(p, 4, c.filled())))
+            .map_err(|e| err(path, e))?
+            .label(*label)
+            .legend(move |(x, y)| Circle::new((x + 10, y), 4, c.filled()));
+        // Below the points' band: above the axis, where a scatter has the fewest points.
+        legend_at(path, &mut chart, SeriesLabelPosition::LowerRight)?;
     }
     root.present().map_err(|e| err(path, e))
 }

@@ -266,15 +266,24 @@ pub enum Part {
     Calibration,
     /// Cubic agglomerate compressed to failure.
     Breakage,
+    /// The spherical agglomerate over many seeds ([`ENSEMBLE_SEEDS`]).
+    Ensemble,
 }
+
+/// Seeds of the sphere ensemble of `harness study ensemble` (50 agglomerates).
+pub const ENSEMBLE_SEEDS: std::ops::RangeInclusive<u64> = 1..=50;
+/// Platen travel of the ensemble runs (m): beyond the 1 mm of the published comparison, to
+/// see first failures.
+pub const ENSEMBLE_TRAVEL_M: f64 = 1.5e-3;
 
 impl Part {
     /// Every part, in the order `all` runs them.
-    pub const ALL: [Part; 4] = [
+    pub const ALL: [Part; 5] = [
         Part::Compression,
         Part::Rate,
         Part::Calibration,
         Part::Breakage,
+        Part::Ensemble,
     ];
 
     /// Parses a part name (`compression`, `rate`, `calibration`, `breakage`).
@@ -284,6 +293,7 @@ impl Part {
             "rate" => Some(Self::Rate),
             "calibration" => Some(Self::Calibration),
             "breakage" => Some(Self::Breakage),
+            "ensemble" => Some(Self::Ensemble),
             _ => None,
         }
     }
@@ -349,6 +359,10 @@ pub fn run_part(
     let mut md = String::new();
     let checkpoints = [0.2e-3, 0.4e-3, 0.6e-3, 0.8e-3, 1.0e-3];
     match part {
+        Part::Ensemble => {
+            let seeds: Vec<u64> = ENSEMBLE_SEEDS.collect();
+            md = run_ensemble(params, &seeds, out_dir, progress)?;
+        }
         Part::Compression => {
             let cubic = compress(
                 params,
@@ -622,6 +636,373 @@ pub fn run_part(
             );
             let _ = writeln!(md, "| end of run | {:.2} mm, F = {:.2} N, {} broken bonds, {} fragments, largest fragment {:.1} % of the mass |", mm(last.applied_displacement_m), last.reaction_force_n, last.broken_bonds, last.fragments, last.largest_fragment_mass_fraction * 100.0);
         }
+    }
+    Ok(md)
+}
+
+/// One spherical agglomerate of the ensemble: what drives its response and the response.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct EnsembleMember {
+    /// Seed of `spherical_random`.
+    pub seed: u64,
+    /// Number of bonds.
+    pub bonds: usize,
+    /// Mean printed gap l = L - r_i - r_j over the bonds (m).
+    pub mean_gap_m: f64,
+    /// Height between the platens at first touch (m).
+    pub height_m: f64,
+    /// Particles whose surface is within [`NEAR_PLATEN_M`] of the top platen at first touch.
+    pub top_contacts: usize,
+    /// The same for the bottom platen.
+    pub bottom_contacts: usize,
+    /// Particles overlapping the top platen at the end of the run.
+    pub top_contacts_end: usize,
+    /// (displacement in m, reaction force in N) at every sample.
+    pub curve: Vec<(f64, f64)>,
+    /// Displacement (m) of the first sample with a broken bond; `None` if none broke.
+    pub first_failure_m: Option<f64>,
+    /// Displacement (m) of the first sample at which some bond's gap strain exceeds 0.2 (the
+    /// bond polymer's linear limit in compression); `None` if never.
+    pub gap_strain_limit_m: Option<f64>,
+    /// Largest gap strain |L - L_now| / l over intact bonds at 1 mm (1).
+    pub max_gap_strain_1mm: f64,
+    /// Largest eq. 12 strain |L - L_now| / L over intact bonds at 1 mm (1).
+    pub max_strain_1mm: f64,
+    /// Largest gap strain |L - L_now| / l over intact bonds at the end (1).
+    pub max_gap_strain_end: f64,
+    /// Largest eq. 12 strain |L - L_now| / L over intact bonds at the end (1).
+    pub max_strain_end: f64,
+}
+
+/// Distance (m) from a platen within which a particle surface counts as touching it at
+/// first touch (0.05 mm: a twentieth of the 1 mm platen travel).
+pub const NEAR_PLATEN_M: f64 = 0.05e-3;
+
+impl EnsembleMember {
+    /// Force (N) at the first sample at or beyond `u_m`; NaN beyond the run.
+    pub fn force_at(&self, u_m: f64) -> f64 {
+        self.curve
+            .iter()
+            .find(|(u, _)| *u >= u_m - 1e-12)
+            .map_or(f64::NAN, |(_, f)| *f)
+    }
+}
+
+/// Compresses `spherical_random` for every seed of `seeds` (in parallel, rayon) to
+/// `u_max_m` at `speed_m_s`, sampling every `sample_m`.
+pub fn sphere_ensemble(
+    params: &Params,
+    seeds: &[u64],
+    speed_m_s: f64,
+    sample_m: f64,
+    u_max_m: f64,
+) -> Result<Vec<EnsembleMember>, ModelError> {
+    use rayon::prelude::*;
+    seeds
+        .par_iter()
+        .map(|&seed| {
+            let p = Params {
+                seed,
+                ..params.clone()
+            };
+            let structure = StructureKind::SphericalRandom.build(&p)?;
+            let mut world = World::new(&p, &structure)?;
+            let reports = world.bond_reports();
+            let (top, bottom) = (world.platens().top_z0_m, world.platens().bottom_z_m);
+            let parts = world.particles();
+            let near = |f: &dyn Fn(usize) -> f64| {
+                (0..parts.len()).filter(|&i| f(i) <= NEAR_PLATEN_M).count()
+            };
+            let mut m = EnsembleMember {
+                seed,
+                bonds: reports.len(),
+                mean_gap_m: reports.iter().map(|b| b.gap_m).sum::<f64>() / reports.len() as f64,
+                height_m: top - bottom,
+                top_contacts: near(&|i| top - parts.position_m[i].z - parts.radius_m[i]),
+                bottom_contacts: near(&|i| parts.position_m[i].z - parts.radius_m[i] - bottom),
+                ..EnsembleMember::default()
+            };
+            let n = (u_max_m / sample_m).round() as usize;
+            for k in 1..=n {
+                let u = u_max_m * k as f64 / n as f64;
+                world.advance(
+                    sample_m / speed_m_s,
+                    &PlatenPath::LinearTo { displacement_m: u },
+                )?;
+                let o = world.observables();
+                m.curve.push((o.applied_displacement_m, o.reaction_force_n));
+                if m.first_failure_m.is_none() && o.broken_bonds > 0 {
+                    m.first_failure_m = Some(o.applied_displacement_m);
+                }
+                if m.gap_strain_limit_m.is_none() && o.max_bond_gap_strain > 0.2 {
+                    m.gap_strain_limit_m = Some(o.applied_displacement_m);
+                }
+                if (o.applied_displacement_m - 1e-3).abs() < 0.5 * sample_m {
+                    m.max_gap_strain_1mm = o.max_bond_gap_strain;
+                    m.max_strain_1mm = o.max_bond_strain;
+                }
+                m.max_gap_strain_end = o.max_bond_gap_strain;
+                m.max_strain_end = o.max_bond_strain;
+            }
+            let top_now = world.platens().top_z0_m - world.platens().displacement_m;
+            let parts = world.particles();
+            m.top_contacts_end = (0..parts.len())
+                .filter(|&i| parts.position_m[i].z + parts.radius_m[i] > top_now)
+                .count();
+            Ok(m)
+        })
+        .collect()
+}
+
+/// Quantile `p` in [0, 1] of `values` (linear interpolation between order statistics, as
+/// [`Range::of`]); NaN values are left out; NaN if none is left.
+pub fn quantile(values: &[f64], p: f64) -> f64 {
+    let mut v: Vec<f64> = values.iter().copied().filter(|x| !x.is_nan()).collect();
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let x = p * (v.len() - 1) as f64;
+    let (lo, hi) = (x.floor() as usize, x.ceil() as usize);
+    v[lo] + (v[hi] - v[lo]) * (x - lo as f64)
+}
+
+/// Pearson correlation coefficient of `x` and `y` (1); NaN if either is constant.
+pub fn correlation(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len().min(y.len()) as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let (mut sxy, mut sxx, mut syy) = (0.0, 0.0, 0.0);
+    for (a, b) in x.iter().zip(y) {
+        sxy += (a - mx) * (b - my);
+        sxx += (a - mx) * (a - mx);
+        syy += (b - my) * (b - my);
+    }
+    sxy / (sxx * syy).sqrt()
+}
+
+fn write_file(path: &Path, text: &str) -> Result<(), StudyError> {
+    std::fs::write(path, text).map_err(|e| StudyError::Io {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+/// The sphere ensemble over `seeds` to [`ENSEMBLE_TRAVEL_M`] at 2 mm/s: figures
+/// `ensemble_force.svg` (median and 10-90 % band of F(u)) and `ensemble_drivers.svg`
+/// (F(1 mm) against what may drive the scatter), their data `ensemble_force.csv` and
+/// `ensemble.csv` (one row per seed), and a Markdown summary.
+pub fn run_ensemble(
+    params: &Params,
+    seeds: &[u64],
+    out_dir: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<String, StudyError> {
+    use std::fmt::Write as _;
+    std::fs::create_dir_all(out_dir).map_err(|e| StudyError::Io {
+        path: out_dir.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let members = sphere_ensemble(params, seeds, 2e-3, 0.01e-3, ENSEMBLE_TRAVEL_M)?;
+    progress(&format!("ensemble: {} agglomerates done", members.len()));
+    let mut md = String::new();
+    if members.is_empty() {
+        return Ok("no seeds\n".into());
+    }
+    // Band of F(u) over the members, sample by sample (all share the sample displacements).
+    let samples = members[0].curve.len();
+    let mut band = Vec::with_capacity(samples);
+    let mut csv = String::from("displacement_m,force_p10_n,force_median_n,force_p90_n\n");
+    for k in 0..samples {
+        let u = members[0].curve[k].0;
+        let f: Vec<f64> = members.iter().map(|m| m.curve[k].1).collect();
+        let (lo, med, hi) = (quantile(&f, 0.1), quantile(&f, 0.5), quantile(&f, 0.9));
+        band.push((mm(u), lo, med, hi));
+        let _ = writeln!(csv, "{u:e},{lo},{med},{hi}");
+    }
+    write_file(&out_dir.join("ensemble_force.csv"), &csv)?;
+    let mut lines: Vec<(String, Vec<(f64, f64)>)> = Vec::new();
+    for m in members.iter().filter(|m| m.seed == 1) {
+        lines.push((
+            format!("seed {}", m.seed),
+            m.curve.iter().map(|&(u, f)| (mm(u), f)).collect(),
+        ));
+    }
+    let line_refs: Vec<crate::plot::Series> =
+        lines.iter().map(|(n, p)| (n.as_str(), p.clone())).collect();
+    crate::plot::band_chart(
+        &out_dir.join("ensemble_force.svg"),
+        &format!(
+            "Spherical agglomerate, {} seeds: force-displacement at 2 mm/s",
+            members.len()
+        ),
+        "platen displacement (mm)",
+        "reaction force (N)",
+        (&format!("{} seeds", members.len()), &band),
+        &line_refs,
+    )?;
+    // Per-seed table.
+    let mut csv = String::from(
+        "seed,bonds,mean_gap_m,height_m,top_contacts,bottom_contacts,top_contacts_end,\
+         force_0_4mm_n,force_1mm_n,first_failure_m,gap_strain_limit_m,max_gap_strain_1mm,max_strain_1mm,\
+         max_gap_strain_end,max_strain_end\n",
+    );
+    let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v:e}"));
+    for m in &members {
+        let _ = writeln!(
+            csv,
+            "{},{},{:e},{:e},{},{},{},{},{},{},{},{},{},{},{}",
+            m.seed,
+            m.bonds,
+            m.mean_gap_m,
+            m.height_m,
+            m.top_contacts,
+            m.bottom_contacts,
+            m.top_contacts_end,
+            m.force_at(0.4e-3),
+            m.force_at(1e-3),
+            opt(m.first_failure_m),
+            opt(m.gap_strain_limit_m),
+            m.max_gap_strain_1mm,
+            m.max_strain_1mm,
+            m.max_gap_strain_end,
+            m.max_strain_end
+        );
+    }
+    write_file(&out_dir.join("ensemble.csv"), &csv)?;
+    let f1: Vec<f64> = members.iter().map(|m| m.force_at(1e-3)).collect();
+    let f04: Vec<f64> = members.iter().map(|m| m.force_at(0.4e-3)).collect();
+    let drivers: [(&str, Vec<f64>); 5] = [
+        (
+            "particles within 0.05 mm of the top platen at first touch",
+            members.iter().map(|m| m.top_contacts as f64).collect(),
+        ),
+        (
+            "particles within 0.05 mm of the bottom platen at first touch",
+            members.iter().map(|m| m.bottom_contacts as f64).collect(),
+        ),
+        (
+            "height at first touch (mm)",
+            members.iter().map(|m| mm(m.height_m)).collect(),
+        ),
+        (
+            "bond count",
+            members.iter().map(|m| m.bonds as f64).collect(),
+        ),
+        (
+            "particles touching the top platen at the end",
+            members.iter().map(|m| m.top_contacts_end as f64).collect(),
+        ),
+    ];
+    let labels: Vec<String> = drivers
+        .iter()
+        .map(|(_, x)| format!("r = {:+.2}", correlation(x, &f1)))
+        .collect();
+    let panels: Vec<crate::plot::ScatterPanel> = drivers
+        .iter()
+        .zip(&labels)
+        .map(|((name, x), label)| {
+            (
+                *name,
+                label.as_str(),
+                x.iter().copied().zip(f1.iter().copied()).collect(),
+            )
+        })
+        .collect();
+    crate::plot::scatter_grid(
+        &out_dir.join("ensemble_drivers.svg"),
+        "What drives the scatter of F(1 mm) (one point per seed)",
+        "F(1 mm) (N)",
+        &panels,
+    )?;
+    let failures: Vec<f64> = members
+        .iter()
+        .filter_map(|m| m.first_failure_m.map(mm))
+        .collect();
+    let limit: Vec<f64> = members
+        .iter()
+        .filter_map(|m| m.gap_strain_limit_m.map(mm))
+        .collect();
+    let gap_1: Vec<f64> = members.iter().map(|m| m.max_gap_strain_1mm).collect();
+    let strain_1: Vec<f64> = members.iter().map(|m| m.max_strain_1mm).collect();
+    let gap_end: Vec<f64> = members.iter().map(|m| m.max_gap_strain_end).collect();
+    let strain_end: Vec<f64> = members.iter().map(|m| m.max_strain_end).collect();
+    let q = |v: &[f64], f: &dyn Fn(f64) -> String| {
+        format!(
+            "{} | {} | {} | {} | {}",
+            f(quantile(v, 0.1)),
+            f(quantile(v, 0.5)),
+            f(quantile(v, 0.9)),
+            f(quantile(v, 0.0)),
+            f(quantile(v, 1.0))
+        )
+    };
+    let _ = writeln!(
+        md,
+        "{} seeds ({}-{}), compressed to {} mm at 2 mm/s, samples every 0.01 mm.\n",
+        members.len(),
+        seeds.iter().min().unwrap_or(&0),
+        seeds.iter().max().unwrap_or(&0),
+        mm(ENSEMBLE_TRAVEL_M)
+    );
+    let _ = writeln!(md, "| quantity | 10 % | median | 90 % | min | max |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let n2 = |x: f64| format!("{x:.2}");
+    let n3 = |x: f64| format!("{x:.3}");
+    let _ = writeln!(md, "| F(0.4 mm) (N) | {} |", q(&f04, &n2));
+    let _ = writeln!(md, "| F(1 mm) (N) | {} |", q(&f1, &n2));
+    let _ = writeln!(
+        md,
+        "| first broken bond (mm), {} of {} seeds within {} mm | {} |",
+        failures.len(),
+        members.len(),
+        mm(ENSEMBLE_TRAVEL_M),
+        q(&failures, &n2)
+    );
+    let _ = writeln!(
+        md,
+        "| first bond gap strain above 0.2 (mm), {} of {} seeds | {} |",
+        limit.len(),
+        members.len(),
+        q(&limit, &n3)
+    );
+    let _ = writeln!(md, "| max gap strain at 1 mm (1) | {} |", q(&gap_1, &n3));
+    let _ = writeln!(
+        md,
+        "| max eq. 12 strain at 1 mm (1) | {} |",
+        q(&strain_1, &n3)
+    );
+    let _ = writeln!(
+        md,
+        "| max gap strain at {} mm (1) | {} |",
+        mm(ENSEMBLE_TRAVEL_M),
+        q(&gap_end, &n3)
+    );
+    let _ = writeln!(
+        md,
+        "| max eq. 12 strain at {} mm (1) | {} |",
+        mm(ENSEMBLE_TRAVEL_M),
+        q(&strain_end, &n3)
+    );
+    let bonds: Vec<f64> = members.iter().map(|m| m.bonds as f64).collect();
+    let gaps: Vec<f64> = members.iter().map(|m| mm(m.mean_gap_m)).collect();
+    let _ = writeln!(md, "| bond count | {} |", q(&bonds, &n2));
+    let _ = writeln!(
+        md,
+        "| mean gap (mm) | {} |",
+        q(&gaps, &|x| format!("{x:.4}"))
+    );
+    let _ = writeln!(
+        md,
+        "\n| driver | correlation with F(1 mm) | correlation with F(0.4 mm) |"
+    );
+    let _ = writeln!(md, "|---|---|---|");
+    for (name, x) in &drivers {
+        let _ = writeln!(
+            md,
+            "| {name} | {:+.2} | {:+.2} |",
+            correlation(x, &f1),
+            correlation(x, &f04)
+        );
     }
     Ok(md)
 }

@@ -79,3 +79,63 @@ fn calibration_part_writes_its_figure_and_table() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// Quantiles by linear interpolation between order statistics: for 1..=11 the p-quantile
+/// is 1 + 10 p (hand values); NaN entries are left out.
+#[test]
+fn quantile_hand_values() {
+    use agglomerate_fmu::study::quantile;
+    let v: Vec<f64> = (1..=11).rev().map(f64::from).collect();
+    assert_eq!(quantile(&v, 0.1), 2.0);
+    assert_eq!(quantile(&v, 0.5), 6.0);
+    assert_eq!(quantile(&v, 0.9), 10.0);
+    assert_eq!(quantile(&[0.0, 1.0], 0.25), 0.25);
+    assert_eq!(quantile(&[f64::NAN, 3.0], 0.5), 3.0);
+    assert!(quantile(&[], 0.5).is_nan());
+}
+
+/// Pearson r: +1 for y = 2x + 1, -1 for y = -x, 0 for x = (-1, 0, 1), y = (1, 0, 1).
+#[test]
+fn correlation_hand_values() {
+    use agglomerate_fmu::study::correlation;
+    let x = [1.0, 2.0, 3.0, 4.0];
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+    assert!(close(correlation(&x, &[3.0, 5.0, 7.0, 9.0]), 1.0));
+    assert!(close(correlation(&x, &[-1.0, -2.0, -3.0, -4.0]), -1.0));
+    assert!(close(correlation(&[-1.0, 0.0, 1.0], &[1.0, 0.0, 1.0]), 0.0));
+}
+
+/// Two seeds to 0.05 mm: the members carry their own seed's structure (bond count and
+/// height from the structure itself, mean gap 0.25 mm by the generator's protocol), one
+/// sample per 0.01 mm, no failure, and the same result when run again (parallel runs are
+/// deterministic per seed).
+#[test]
+fn ensemble_members_are_their_seeds() {
+    use agglomerate_fmu::study::sphere_ensemble;
+    let p = Params::default();
+    let a = sphere_ensemble(&p, &[1, 2], 2e-3, 0.01e-3, 0.05e-3).unwrap();
+    let b = sphere_ensemble(&p, &[2, 1], 2e-3, 0.01e-3, 0.05e-3).unwrap();
+    assert_eq!((a[0].seed, a[1].seed), (1, 2));
+    assert_eq!(a[0], b[1]);
+    for m in &a {
+        let s = agglomerate_fmu::structure::spherical_random(2e-3, m.seed).unwrap();
+        assert_eq!(m.bonds, s.bond_pairs(0.0).unwrap().len());
+        let (lo, hi) = s
+            .centres_m
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), c| {
+                (lo.min(c.z - 2e-3), hi.max(c.z + 2e-3))
+            });
+        assert!(
+            (m.height_m - (hi - lo)).abs() < 1e-12,
+            "{} vs {}",
+            m.height_m,
+            hi - lo
+        );
+        assert!((m.mean_gap_m - 0.25e-3).abs() < 1e-12);
+        assert_eq!(m.curve.len(), 5);
+        assert!(m.top_contacts >= 1 && m.bottom_contacts >= 1);
+        assert_eq!(m.first_failure_m, None);
+        assert!(m.curve.windows(2).all(|w| w[1].1 > w[0].1), "{:?}", m.curve);
+    }
+}

@@ -55,7 +55,7 @@ fn main() -> ExitCode {
             print!("{USAGE}");
             return ExitCode::SUCCESS;
         }
-        Ok(Command::Study { parts, out }) => return study::run(&parts, &out),
+        Ok(Command::Study { parts, out, seeds }) => return study::run(&parts, &out, seeds),
         Err(e) => {
             eprintln!("harness: {e}\n\n{USAGE}");
             return ExitCode::from(2);

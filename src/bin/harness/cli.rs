@@ -24,13 +24,13 @@ Options:
   --verbose                  also print the FMU's informational log messages
   -h, --help                 print this help
 
-Usage: harness study [PART...] [--out DIR]
+Usage: harness study [PART...] [--out DIR] [--seeds A-B]
 
 Runs parts of the reproduction study of the published 3D-printed agglomerate work and writes
 SVG figures and summary.md into DIR [default: docs/figures]. PART is compression
 (force-displacement of both agglomerates, bond-strain ranges, bond-stress totals), rate
-(0.2, 2, 20 mm/s), calibration (doublets held and resting), breakage (cubic to failure) or
-all [default]. The study runs the model library directly: it needs per-bond data and
+(0.2, 2, 20 mm/s), calibration (doublets held and resting), breakage (cubic to failure),
+ensemble (spherical_random over seeds 1-50, or A-B with --seeds A-B) or all [default]. The study runs the model library directly: it needs per-bond data and
 doublets with their ends held by the platens, which are not part of the FMU interface.
 ";
 
@@ -89,6 +89,8 @@ pub enum Command {
         parts: Vec<agglomerate_fmu::study::Part>,
         /// Output folder of the figures and `summary.md`.
         out: PathBuf,
+        /// Seeds A..=B of the ensemble part (`--seeds A-B`); `None` = the default 1-50.
+        seeds: Option<(u64, u64)>,
     },
 }
 
@@ -99,9 +101,19 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
     use agglomerate_fmu::study::Part;
     let mut parts = Vec::new();
     let mut out = PathBuf::from(STUDY_OUT);
+    let mut seeds = None;
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "all" => parts.extend(Part::ALL),
+            "--seeds" => {
+                let v = args.next().ok_or("--seeds needs a value (A-B)")?;
+                let range = v
+                    .split_once('-')
+                    .and_then(|(a, b)| Some((a.parse::<u64>().ok()?, b.parse::<u64>().ok()?)))
+                    .filter(|(a, b)| a <= b)
+                    .ok_or_else(|| format!("--seeds `{v}`: expected A-B with integers A <= B"))?;
+                seeds = Some(range);
+            }
             "--out" => out = PathBuf::from(args.next().ok_or("--out needs a value (DIR)")?),
             "-h" | "--help" => return Ok(Command::Help),
             name => parts.push(Part::parse(name).ok_or_else(|| {
@@ -112,7 +124,7 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
     if parts.is_empty() {
         parts.extend(Part::ALL);
     }
-    Ok(Command::Study { parts, out })
+    Ok(Command::Study { parts, out, seeds })
 }
 
 impl Options {
@@ -221,16 +233,29 @@ mod tests {
             parse_args(&["study"]).unwrap(),
             Command::Study {
                 parts: Part::ALL.to_vec(),
-                out: PathBuf::from(STUDY_OUT)
+                out: PathBuf::from(STUDY_OUT),
+                seeds: None
             }
         );
         assert_eq!(
             parse_args(&["study", "rate", "breakage", "--out", "/tmp/x"]).unwrap(),
             Command::Study {
                 parts: vec![Part::Rate, Part::Breakage],
-                out: PathBuf::from("/tmp/x")
+                out: PathBuf::from("/tmp/x"),
+                seeds: None
             }
         );
+        assert_eq!(
+            parse_args(&["study", "ensemble", "--seeds", "3-7"]).unwrap(),
+            Command::Study {
+                parts: vec![Part::Ensemble],
+                out: PathBuf::from(STUDY_OUT),
+                seeds: Some((3, 7))
+            }
+        );
+        assert!(parse_args(&["study", "--seeds", "7-3"])
+            .unwrap_err()
+            .contains("7-3"));
         assert!(parse_args(&["study", "nonsense"])
             .unwrap_err()
             .contains("nonsense"));

@@ -6,10 +6,11 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use agglomerate_fmu::model::Params;
-use agglomerate_fmu::study::{run_part, Part};
+use agglomerate_fmu::study::{run_ensemble, run_part, Part};
 
-/// Runs `parts` with the published parameters into `out`; writes `out/summary.md`.
-pub fn run(parts: &[Part], out: &Path) -> ExitCode {
+/// Runs `parts` with the published parameters into `out`; writes `out/summary.md`. `seeds`
+/// (A, B) replaces the ensemble's default seeds by A..=B.
+pub fn run(parts: &[Part], out: &Path, seeds: Option<(u64, u64)>) -> ExitCode {
     let params = Params::default();
     let mut summary = String::from(
         "# Study summary\n\nWritten by `harness study`; published parameters (SPEC.md section 1).\n",
@@ -17,7 +18,14 @@ pub fn run(parts: &[Part], out: &Path) -> ExitCode {
     for &part in parts {
         let start = Instant::now();
         eprintln!("study: running {part:?} ...");
-        match run_part(part, &params, out, &mut |line| eprintln!("study: {line}")) {
+        let mut progress = |line: &str| eprintln!("study: {line}");
+        let result = match (part, seeds) {
+            (Part::Ensemble, Some((a, b))) => {
+                run_ensemble(&params, &(a..=b).collect::<Vec<_>>(), out, &mut progress)
+            }
+            _ => run_part(part, &params, out, &mut progress),
+        };
+        match result {
             Ok(md) => {
                 let secs = start.elapsed().as_secs_f64();
                 eprintln!("study: {part:?} finished in {secs:.1} s");
