@@ -268,6 +268,8 @@ pub enum Part {
     Breakage,
     /// The spherical agglomerate over many seeds ([`ENSEMBLE_SEEDS`]).
     Ensemble,
+    /// Friction, restitution and time-step sensitivity (cube, and spheres of seeds 1-3).
+    Sensitivity,
 }
 
 /// Seeds of the sphere ensemble of `harness study ensemble` (50 agglomerates).
@@ -275,15 +277,20 @@ pub const ENSEMBLE_SEEDS: std::ops::RangeInclusive<u64> = 1..=50;
 /// Platen travel of the ensemble runs (m): beyond the 1 mm of the published comparison, to
 /// see first failures.
 pub const ENSEMBLE_TRAVEL_M: f64 = 1.5e-3;
+/// Platen speed of the ensemble runs (m/s): ten times the reference 2 mm/s, to keep 50 runs
+/// affordable on a shared 2-core machine; docs/study.md gives the difference to 2 mm/s for
+/// seeds 1 and 2 (the cube's force changes by 0.3-0.5 % at this speed, see the rate part).
+pub const ENSEMBLE_SPEED_M_S: f64 = 20e-3;
 
 impl Part {
     /// Every part, in the order `all` runs them.
-    pub const ALL: [Part; 5] = [
+    pub const ALL: [Part; 6] = [
         Part::Compression,
         Part::Rate,
         Part::Calibration,
         Part::Breakage,
         Part::Ensemble,
+        Part::Sensitivity,
     ];
 
     /// Parses a part name (`compression`, `rate`, `calibration`, `breakage`).
@@ -294,6 +301,7 @@ impl Part {
             "calibration" => Some(Self::Calibration),
             "breakage" => Some(Self::Breakage),
             "ensemble" => Some(Self::Ensemble),
+            "sensitivity" => Some(Self::Sensitivity),
             _ => None,
         }
     }
@@ -362,6 +370,9 @@ pub fn run_part(
         Part::Ensemble => {
             let seeds: Vec<u64> = ENSEMBLE_SEEDS.collect();
             md = run_ensemble(params, &seeds, out_dir, progress)?;
+        }
+        Part::Sensitivity => {
+            md = run_sensitivity(params, out_dir, progress)?;
         }
         Part::Compression => {
             let cubic = compress(
@@ -446,14 +457,14 @@ pub fn run_part(
                     ),
                 ],
             )?;
-            let _ = writeln!(md, "| structure | particles | bonds | F(0.5 mm) (N) | F(1 mm) (N) | secant F/u within 5 % of F/u at 0.1 mm up to (mm) | max bond strain at 1 mm | median bond strain at 1 mm | peak bond stress at 1 mm (MPa) |");
-            let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+            let _ = writeln!(md, "| structure | particles | bonds | F(0.5 mm) (N) | F(1 mm) (N) | secant F/u within 5 % of F/u at 0.1 mm up to (mm) | max bond strain at 1 mm | median bond strain at 1 mm | peak bond stress at 1 mm (MPa) | max gap strain at 1 mm | first gap strain above 0.2 at (mm) | max quadratic-mean stress at 1 mm (MPa) |");
+            let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
             for run in [&cubic, &sphere] {
                 let last = run.samples.last().copied().unwrap_or_default();
                 let median = run.strain_ranges.last().map_or(f64::NAN, |(_, r)| r.median);
                 let _ = writeln!(
                     md,
-                    "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.4} | {:.4} | {:.2} |",
+                    "| {} | {} | {} | {:.2} | {:.2} | {:.2} | {:.4} | {:.4} | {:.2} | {:.4} | {} | {:.2} |",
                     run.structure,
                     run.particles,
                     run.bonds,
@@ -462,7 +473,16 @@ pub fn run_part(
                     mm(linear_range_m(run, 0.1e-3, 0.05)),
                     last.max_bond_strain,
                     median,
-                    last.peak_bond_stress_pa / 1e6
+                    last.peak_bond_stress_pa / 1e6,
+                    last.max_bond_gap_strain,
+                    run.samples
+                        .iter()
+                        .find(|o| o.max_bond_gap_strain > 0.2)
+                        .map_or("never".to_string(), |o| format!(
+                            "{:.2}",
+                            mm(o.applied_displacement_m)
+                        )),
+                    last.max_quadratic_mean_bond_stress_pa / 1e6
                 );
             }
         }
@@ -787,7 +807,7 @@ fn write_file(path: &Path, text: &str) -> Result<(), StudyError> {
     })
 }
 
-/// The sphere ensemble over `seeds` to [`ENSEMBLE_TRAVEL_M`] at 2 mm/s: figures
+/// The sphere ensemble over `seeds` to [`ENSEMBLE_TRAVEL_M`] at [`ENSEMBLE_SPEED_M_S`]: figures
 /// `ensemble_force.svg` (median and 10-90 % band of F(u)) and `ensemble_drivers.svg`
 /// (F(1 mm) against what may drive the scatter), their data `ensemble_force.csv` and
 /// `ensemble.csv` (one row per seed), and a Markdown summary.
@@ -802,7 +822,13 @@ pub fn run_ensemble(
         path: out_dir.display().to_string(),
         message: e.to_string(),
     })?;
-    let members = sphere_ensemble(params, seeds, 2e-3, 0.01e-3, ENSEMBLE_TRAVEL_M)?;
+    let members = sphere_ensemble(
+        params,
+        seeds,
+        ENSEMBLE_SPEED_M_S,
+        0.01e-3,
+        ENSEMBLE_TRAVEL_M,
+    )?;
     progress(&format!("ensemble: {} agglomerates done", members.len()));
     let mut md = String::new();
     if members.is_empty() {
@@ -832,8 +858,9 @@ pub fn run_ensemble(
     crate::plot::band_chart(
         &out_dir.join("ensemble_force.svg"),
         &format!(
-            "Spherical agglomerate, {} seeds: force-displacement at 2 mm/s",
-            members.len()
+            "Spherical agglomerate, {} seeds: force-displacement at {} mm/s",
+            members.len(),
+            ENSEMBLE_SPEED_M_S * 1e3
         ),
         "platen displacement (mm)",
         "reaction force (N)",
@@ -938,11 +965,12 @@ pub fn run_ensemble(
     };
     let _ = writeln!(
         md,
-        "{} seeds ({}-{}), compressed to {} mm at 2 mm/s, samples every 0.01 mm.\n",
+        "{} seeds ({}-{}), compressed to {} mm at {} mm/s, samples every 0.01 mm.\n",
         members.len(),
         seeds.iter().min().unwrap_or(&0),
         seeds.iter().max().unwrap_or(&0),
-        mm(ENSEMBLE_TRAVEL_M)
+        mm(ENSEMBLE_TRAVEL_M),
+        ENSEMBLE_SPEED_M_S * 1e3
     );
     let _ = writeln!(md, "| quantity | 10 % | median | 90 % | min | max |");
     let _ = writeln!(md, "|---|---|---|---|---|---|");
@@ -1004,5 +1032,233 @@ pub fn run_ensemble(
             correlation(x, &f04)
         );
     }
+    Ok(md)
+}
+
+/// Seeds of the spheres of the sensitivity part.
+pub const SENSITIVITY_SPHERE_SEEDS: std::ops::RangeInclusive<u64> = 1..=3;
+
+/// The result of one sensitivity run.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct SensitivityRun {
+    /// Reaction force at 0.5 mm (N); NaN if the run is shorter.
+    pub force_half_mm_n: f64,
+    /// Reaction force at the end of the run (N).
+    pub force_end_n: f64,
+    /// Mean horizontal displacement (m) of the particles touching either platen at the end
+    /// (overlapping it): how far the contact layers spread sideways.
+    pub contact_layer_spread_m: f64,
+    /// Number of those particles.
+    pub contact_particles: usize,
+}
+
+/// Compresses `kind` with `params` to `u_max_m` at `speed_m_s` (samples every 0.01 mm).
+pub fn sensitivity_run(
+    params: &Params,
+    kind: &StructureKind,
+    u_max_m: f64,
+    speed_m_s: f64,
+) -> Result<SensitivityRun, ModelError> {
+    let structure = kind.build(params)?;
+    let mut world = World::new(params, &structure)?;
+    let sample_m = 0.01e-3;
+    let n = (u_max_m / sample_m).round() as usize;
+    let mut r = SensitivityRun {
+        force_half_mm_n: f64::NAN,
+        ..SensitivityRun::default()
+    };
+    for k in 1..=n {
+        let u = u_max_m * k as f64 / n as f64;
+        world.advance(
+            sample_m / speed_m_s,
+            &PlatenPath::LinearTo { displacement_m: u },
+        )?;
+        let o = world.observables();
+        if r.force_half_mm_n.is_nan() && u >= 0.5e-3 - 1e-12 {
+            r.force_half_mm_n = o.reaction_force_n;
+        }
+        r.force_end_n = o.reaction_force_n;
+    }
+    let pl = world.platens();
+    let top = pl.top_z0_m - pl.displacement_m;
+    let bottom = pl.bottom_z_m;
+    let p = world.particles();
+    let spread: Vec<f64> = (0..p.len())
+        .filter(|&i| {
+            p.position_m[i].z + p.radius_m[i] > top || p.position_m[i].z - p.radius_m[i] < bottom
+        })
+        .map(|i| (p.position_m[i] - p.initial_position_m[i]).xy().norm())
+        .collect();
+    r.contact_particles = spread.len();
+    r.contact_layer_spread_m = spread.iter().sum::<f64>() / spread.len().max(1) as f64;
+    Ok(r)
+}
+
+/// Friction, restitution and time-step sensitivity: the cube (2 mm/s) and the spheres of
+/// seeds [`SENSITIVITY_SPHERE_SEEDS`] (at [`ENSEMBLE_SPEED_M_S`], as the ensemble) to 1 mm for
+/// each variant against the published reference (friction 0.3 both, restitution 0.5 both,
+/// automatic step); the time step 1e-7 s of the published study on a 0.1 mm run of the cube.
+/// Writes `sensitivity.csv` and returns a Markdown summary.
+pub fn run_sensitivity(
+    params: &Params,
+    out_dir: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<String, StudyError> {
+    use rayon::prelude::*;
+    use std::fmt::Write as _;
+    std::fs::create_dir_all(out_dir).map_err(|e| StudyError::Io {
+        path: out_dir.display().to_string(),
+        message: e.to_string(),
+    })?;
+    let variants: Vec<(String, Params)> = vec![
+        ("reference".into(), params.clone()),
+        (
+            "particle friction 0.1".into(),
+            Params {
+                particle_friction: 0.1,
+                ..params.clone()
+            },
+        ),
+        (
+            "particle friction 0.5".into(),
+            Params {
+                particle_friction: 0.5,
+                ..params.clone()
+            },
+        ),
+        (
+            "platen friction 0.1".into(),
+            Params {
+                platen_friction: 0.1,
+                ..params.clone()
+            },
+        ),
+        (
+            "platen friction 0.5".into(),
+            Params {
+                platen_friction: 0.5,
+                ..params.clone()
+            },
+        ),
+        (
+            "restitution 0.1 (both)".into(),
+            Params {
+                particle_restitution: 0.1,
+                platen_restitution: 0.1,
+                ..params.clone()
+            },
+        ),
+        (
+            "restitution 0.9 (both)".into(),
+            Params {
+                particle_restitution: 0.9,
+                platen_restitution: 0.9,
+                ..params.clone()
+            },
+        ),
+    ];
+    let mut jobs: Vec<(usize, StructureKind, u64)> = Vec::new();
+    for k in 0..variants.len() {
+        jobs.push((k, StructureKind::CubicTetrahedral, params.seed));
+        for seed in SENSITIVITY_SPHERE_SEEDS {
+            jobs.push((k, StructureKind::SphericalRandom, seed));
+        }
+    }
+    let results: Vec<SensitivityRun> = jobs
+        .par_iter()
+        .map(|(k, kind, seed)| {
+            let p = Params {
+                seed: *seed,
+                ..variants[*k].1.clone()
+            };
+            let speed = if *kind == StructureKind::CubicTetrahedral {
+                2e-3
+            } else {
+                ENSEMBLE_SPEED_M_S
+            };
+            sensitivity_run(&p, kind, 1e-3, speed)
+        })
+        .collect::<Result<_, _>>()?;
+    progress("sensitivity: friction and restitution done");
+    let mut csv = String::from(
+        "variant,structure,seed,force_0_5mm_n,force_1mm_n,contact_layer_spread_m,contact_particles\n",
+    );
+    for ((k, kind, seed), r) in jobs.iter().zip(&results) {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{:e},{}",
+            variants[*k].0,
+            if *kind == StructureKind::CubicTetrahedral {
+                "cubic_tetrahedral"
+            } else {
+                "spherical_random"
+            },
+            seed,
+            r.force_half_mm_n,
+            r.force_end_n,
+            r.contact_layer_spread_m,
+            r.contact_particles
+        );
+    }
+    write_file(&out_dir.join("sensitivity.csv"), &csv)?;
+    let row = |k: usize, cube: bool| -> Vec<&SensitivityRun> {
+        jobs.iter()
+            .zip(&results)
+            .filter(|((j, kind, _), _)| {
+                *j == k && (*kind == StructureKind::CubicTetrahedral) == cube
+            })
+            .map(|(_, r)| r)
+            .collect()
+    };
+    let mut md = String::new();
+    let _ = writeln!(md, "| variant | cube F(1 mm) (N) | change | cube contact-layer spread at 1 mm (um) | spheres 1-3 (20 mm/s): mean change of F(1 mm) | spheres: min, max change |");
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    let cube_ref = row(0, true)[0].force_end_n;
+    let sphere_ref: Vec<f64> = row(0, false).iter().map(|r| r.force_end_n).collect();
+    for (k, (name, _)) in variants.iter().enumerate() {
+        let c = row(k, true)[0];
+        let changes: Vec<f64> = row(k, false)
+            .iter()
+            .zip(&sphere_ref)
+            .map(|(r, f0)| (r.force_end_n - f0) / f0 * 100.0)
+            .collect();
+        let mean = changes.iter().sum::<f64>() / changes.len() as f64;
+        let (lo, hi) = changes
+            .iter()
+            .fold((f64::MAX, f64::MIN), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+        let _ = writeln!(
+            md,
+            "| {name} | {:.2} | {:+.2} % | {:.1} ({} particles) | {:+.2} % | {:+.2} %, {:+.2} % |",
+            c.force_end_n,
+            (c.force_end_n - cube_ref) / cube_ref * 100.0,
+            c.contact_layer_spread_m * 1e6,
+            c.contact_particles,
+            mean,
+            lo,
+            hi
+        );
+    }
+    // Time step: automatic against the published 1e-7 s, cube to 0.1 mm.
+    let cube = StructureKind::CubicTetrahedral
+        .build(params)
+        .map_err(ModelError::from)?;
+    let auto = World::new(params, &cube)?.time_step_s();
+    let fixed = Params {
+        time_step_s: 1e-7,
+        ..params.clone()
+    };
+    let steps: Vec<SensitivityRun> = [params.clone(), fixed]
+        .par_iter()
+        .map(|p| sensitivity_run(p, &StructureKind::CubicTetrahedral, 0.1e-3, 2e-3))
+        .collect::<Result<_, _>>()?;
+    progress("sensitivity: time step done");
+    let _ = writeln!(
+        md,
+        "\nTime step (cube to 0.1 mm): automatic {auto:.3e} s gives F(0.1 mm) = {:.5} N, the \
+         published 1e-7 s gives {:.5} N ({:+.3} %).",
+        steps[0].force_end_n,
+        steps[1].force_end_n,
+        (steps[1].force_end_n - steps[0].force_end_n) / steps[0].force_end_n * 100.0
+    );
     Ok(md)
 }

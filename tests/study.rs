@@ -139,3 +139,30 @@ fn ensemble_members_are_their_seeds() {
         assert!(m.curve.windows(2).all(|w| w[1].1 > w[0].1), "{:?}", m.curve);
     }
 }
+
+/// The contact-layer spread of the sensitivity part: the cube's 11 + 11 particles on the
+/// platens (tests/structures.rs counts 11 on the bottom; the lattice is symmetric) are the
+/// ones counted, and frictionless platens let the layers spread sideways more than the
+/// reference friction 0.3 does (a spread that ignored the platens' friction would not).
+#[test]
+fn contact_layers_spread_more_on_frictionless_platens() {
+    use agglomerate_fmu::study::sensitivity_run;
+    let cube = StructureKind::CubicTetrahedral;
+    let p = Params::default();
+    let sticky = sensitivity_run(&p, &cube, 0.1e-3, 20e-3).unwrap();
+    let slippery = sensitivity_run(
+        &Params {
+            platen_friction: 0.0,
+            ..p
+        },
+        &cube,
+        0.1e-3,
+        20e-3,
+    )
+    .unwrap();
+    println!("{sticky:?}\n{slippery:?}");
+    assert_eq!(sticky.contact_particles, 22);
+    assert_eq!(slippery.contact_particles, 22);
+    assert!(slippery.contact_layer_spread_m > 1.5 * sticky.contact_layer_spread_m);
+    assert!(slippery.force_end_n < sticky.force_end_n);
+}

@@ -30,7 +30,8 @@ Runs parts of the reproduction study of the published 3D-printed agglomerate wor
 SVG figures and summary.md into DIR [default: docs/figures]. PART is compression
 (force-displacement of both agglomerates, bond-strain ranges, bond-stress totals), rate
 (0.2, 2, 20 mm/s), calibration (doublets held and resting), breakage (cubic to failure),
-ensemble (spherical_random over seeds 1-50, or A-B with --seeds A-B) or all [default]. The study runs the model library directly: it needs per-bond data and
+ensemble (spherical_random over seeds 1-50, or A-B with --seeds A-B), sensitivity
+(friction, restitution, time step; cube and spheres 1-3) or all [default]. The study runs the model library directly: it needs per-bond data and
 doublets with their ends held by the platens, which are not part of the FMU interface.
 ";
 
@@ -117,7 +118,7 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
             "--out" => out = PathBuf::from(args.next().ok_or("--out needs a value (DIR)")?),
             "-h" | "--help" => return Ok(Command::Help),
             name => parts.push(Part::parse(name).ok_or_else(|| {
-                format!("unknown study part `{name}`: expected compression, rate, calibration, breakage or all")
+                format!("unknown study part `{name}`: expected compression, rate, calibration, breakage, ensemble, sensitivity or all")
             })?),
         }
     }
