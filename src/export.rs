@@ -1,5 +1,6 @@
 //! Export of the simulation state for visualisation and post-processing: a ParaView-readable
-//! VTK XML time series (`.vtp` frames indexed by a `.pvd` file) and per-bond CSV tables.
+//! VTK XML time series (binary `.vtp` frames, raw appended data, indexed by a `.pvd` file
+//! with named parts) and per-bond CSV tables.
 //!
 //! Owns: file formats and file writing. Reads the [`World`] only through its public reports.
 
@@ -8,121 +9,175 @@ use std::io;
 use std::path::{Path, PathBuf};
 
 use crate::model::{BondReport, World};
+use crate::structure::cluster_labels;
 
-/// Writes one VTK XML PolyData frame of the agglomerate: particles as points (radius,
-/// displacement, velocity, angular velocity) and bonds as line cells (sigma_Cmax, sigma_Tmax,
-/// tau_max, bond strain, intact flag), all SI.
-pub fn agglomerate_vtp(world: &World) -> String {
+/// A VTK XML PolyData file being built: the XML head and its appended binary block (raw
+/// encoding, little-endian, each array preceded by its byte count as a UInt64).
+struct Vtp {
+    xml: String,
+    data: Vec<u8>,
+}
+
+impl Vtp {
+    fn new() -> Self {
+        Self {
+            xml: String::from(
+                "<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" \
+                 byte_order=\"LittleEndian\" header_type=\"UInt64\">\n<PolyData>\n",
+            ),
+            data: Vec::new(),
+        }
+    }
+
+    /// Appends a Float64 array of `components` values per tuple.
+    fn array(&mut self, name: &str, components: usize, values: &[f64]) {
+        let _ = writeln!(
+            self.xml,
+            "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"{components}\" \
+             format=\"appended\" offset=\"{}\"/>",
+            self.data.len()
+        );
+        self.data
+            .extend_from_slice(&(8 * values.len() as u64).to_le_bytes());
+        for v in values {
+            self.data.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    fn int_array(&mut self, name: &str, values: &[i64]) {
+        let _ = writeln!(
+            self.xml,
+            "<DataArray type=\"Int64\" Name=\"{name}\" NumberOfComponents=\"1\" \
+             format=\"appended\" offset=\"{}\"/>",
+            self.data.len()
+        );
+        self.data
+            .extend_from_slice(&(8 * values.len() as u64).to_le_bytes());
+        for v in values {
+            self.data.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+
+    fn finish(mut self) -> Vec<u8> {
+        self.xml
+            .push_str("</Piece>\n</PolyData>\n<AppendedData encoding=\"raw\">\n_");
+        let mut out = self.xml.into_bytes();
+        out.extend_from_slice(&self.data);
+        out.extend_from_slice(b"\n</AppendedData>\n</VTKFile>\n");
+        out
+    }
+}
+
+/// Writes one VTK XML PolyData frame of the agglomerate (binary, raw appended): particles as
+/// points (particle id, fragment id, radius, displacement, velocity, angular velocity) and
+/// the intact bonds as line cells (bond id, sigma_Cmax, sigma_Tmax, tau_max, the
+/// quadratic-mean stress, bond strain, gap strain, bond radius), all SI. Broken bonds are
+/// left out: they carry no load, and their "strain" is only the distance of two fragments.
+pub fn agglomerate_vtp(world: &World) -> Vec<u8> {
     let particles = world.particle_reports();
-    let bonds = world.bond_reports();
-    let mut s = String::with_capacity(200 * particles.len() + 150 * bonds.len() + 2048);
-    s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\">\n<PolyData>\n");
+    let all_bonds = world.bond_reports();
+    let bonds: Vec<(usize, &BondReport)> = all_bonds
+        .iter()
+        .enumerate()
+        .filter(|(_, b)| b.intact)
+        .collect();
+    let (_, labels) = cluster_labels(particles.len(), bonds.iter().map(|(_, b)| (b.i, b.j)));
+    // Fragment ids 0, 1, ... in order of each fragment's first particle.
+    let mut ids = vec![usize::MAX; particles.len()];
+    let mut next = 0;
+    let fragment: Vec<f64> = labels
+        .iter()
+        .map(|&root| {
+            if ids[root] == usize::MAX {
+                ids[root] = next;
+                next += 1;
+            }
+            ids[root] as f64
+        })
+        .collect();
+    let mut v = Vtp::new();
     let _ = writeln!(
-        s,
+        v.xml,
         "<Piece NumberOfPoints=\"{}\" NumberOfVerts=\"0\" NumberOfLines=\"{}\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">",
         particles.len(),
         bonds.len()
     );
-    s.push_str(
-        "<Points>\n<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n",
+    let flat3 = |f: &dyn Fn(&crate::model::ParticleReport) -> [f64; 3]| -> Vec<f64> {
+        particles.iter().flat_map(f).collect()
+    };
+    v.xml.push_str("<Points>\n");
+    v.array("position_m", 3, &flat3(&|p| p.position_m.into()));
+    v.xml
+        .push_str("</Points>\n<PointData Scalars=\"radius_m\">\n");
+    v.int_array(
+        "particle_id",
+        &(0..particles.len() as i64).collect::<Vec<_>>(),
     );
-    for p in &particles {
-        let _ = writeln!(
-            s,
-            "{:e} {:e} {:e}",
-            p.position_m.x, p.position_m.y, p.position_m.z
-        );
-    }
-    s.push_str("</DataArray>\n</Points>\n<PointData Scalars=\"radius_m\">\n");
-    data_array(
-        &mut s,
+    v.array("fragment_id", 1, &fragment);
+    v.array(
         "radius_m",
         1,
-        particles.iter().map(|p| [p.radius_m, 0.0, 0.0]),
+        &particles.iter().map(|p| p.radius_m).collect::<Vec<_>>(),
     );
-    data_array(
-        &mut s,
-        "displacement_m",
-        3,
-        particles.iter().map(|p| p.displacement_m.into()),
-    );
-    data_array(
-        &mut s,
-        "velocity_m_s",
-        3,
-        particles.iter().map(|p| p.velocity_m_s.into()),
-    );
-    data_array(
-        &mut s,
+    v.array("displacement_m", 3, &flat3(&|p| p.displacement_m.into()));
+    v.array("velocity_m_s", 3, &flat3(&|p| p.velocity_m_s.into()));
+    v.array(
         "angular_velocity_rad_s",
         3,
-        particles.iter().map(|p| p.angular_velocity_rad_s.into()),
+        &flat3(&|p| p.angular_velocity_rad_s.into()),
     );
-    s.push_str("</PointData>\n<CellData Scalars=\"compressive_stress_pa\">\n");
-    let scalar = |f: fn(&BondReport) -> f64| bonds.iter().map(move |b| [f(b), 0.0, 0.0]);
-    data_array(
-        &mut s,
+    v.xml
+        .push_str("</PointData>\n<CellData Scalars=\"quadratic_mean_stress_pa\">\n");
+    let cell =
+        |f: fn(&BondReport) -> f64| -> Vec<f64> { bonds.iter().map(|(_, b)| f(b)).collect() };
+    v.int_array(
+        "bond_id",
+        &bonds.iter().map(|(k, _)| *k as i64).collect::<Vec<_>>(),
+    );
+    v.array(
         "compressive_stress_pa",
         1,
-        scalar(|b| b.compressive_stress_pa),
+        &cell(|b| b.compressive_stress_pa),
     );
-    data_array(
-        &mut s,
-        "tensile_stress_pa",
+    v.array("tensile_stress_pa", 1, &cell(|b| b.tensile_stress_pa));
+    v.array("shear_stress_pa", 1, &cell(|b| b.shear_stress_pa));
+    v.array(
+        "quadratic_mean_stress_pa",
         1,
-        scalar(|b| b.tensile_stress_pa),
+        &cell(|b| b.quadratic_mean_stress_pa),
     );
-    data_array(&mut s, "shear_stress_pa", 1, scalar(|b| b.shear_stress_pa));
-    data_array(&mut s, "bond_strain", 1, scalar(|b| b.strain));
-    data_array(
-        &mut s,
-        "intact",
-        1,
-        scalar(|b| if b.intact { 1.0 } else { 0.0 }),
+    v.array("bond_strain", 1, &cell(|b| b.strain));
+    v.array("gap_strain", 1, &cell(|b| b.gap_strain.unwrap_or(f64::NAN)));
+    v.array("bond_radius_m", 1, &cell(|b| b.radius_m));
+    v.array("intact", 1, &cell(|b| f64::from(u8::from(b.intact))));
+    v.xml.push_str("</CellData>\n<Lines>\n");
+    v.int_array(
+        "connectivity",
+        &bonds
+            .iter()
+            .flat_map(|(_, b)| [b.i as i64, b.j as i64])
+            .collect::<Vec<_>>(),
     );
-    s.push_str(
-        "</CellData>\n<Lines>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n",
+    v.int_array(
+        "offsets",
+        &(1..=bonds.len() as i64).map(|k| 2 * k).collect::<Vec<_>>(),
     );
-    for b in &bonds {
-        let _ = writeln!(s, "{} {}", b.i, b.j);
-    }
-    s.push_str("</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n");
-    for k in 0..bonds.len() {
-        let _ = writeln!(s, "{}", 2 * (k + 1));
-    }
-    s.push_str("</DataArray>\n</Lines>\n</Piece>\n</PolyData>\n</VTKFile>\n");
-    s
+    v.xml.push_str("</Lines>\n");
+    v.finish()
 }
 
-fn data_array(
-    s: &mut String,
-    name: &str,
-    components: usize,
-    values: impl Iterator<Item = [f64; 3]>,
-) {
-    let _ = writeln!(
-        s,
-        "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"{components}\" format=\"ascii\">"
-    );
-    for v in values {
-        if components == 1 {
-            let _ = writeln!(s, "{:e}", v[0]);
-        } else {
-            let _ = writeln!(s, "{:e} {:e} {:e}", v[0], v[1], v[2]);
-        }
-    }
-    s.push_str("</DataArray>\n");
-}
-
-/// One VTK XML PolyData frame of the two platens as squares (side `side_m`) centred on the
-/// agglomerate's axis, with a cell value `reaction_force_n`.
-pub fn platens_vtp(world: &World) -> String {
+/// One VTK XML PolyData frame of the two platens (binary, raw appended) as squares centred
+/// on the agglomerate's initial footprint, half as wide again as it on each side (the size
+/// is fixed by the initial particle positions, so scattered fragments do not grow it), with
+/// a cell value `reaction_force_n`.
+pub fn platens_vtp(world: &World) -> Vec<u8> {
     let particles = world.particle_reports();
     let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
     for p in &particles {
+        let initial = p.position_m - p.displacement_m;
         for k in 0..2 {
-            lo[k] = lo[k].min(p.position_m[k] - p.radius_m);
-            hi[k] = hi[k].max(p.position_m[k] + p.radius_m);
+            lo[k] = lo[k].min(initial[k] - p.radius_m);
+            hi[k] = hi[k].max(initial[k] + p.radius_m);
         }
     }
     let margin = 0.25 * (hi[0] - lo[0]).max(hi[1] - lo[1]);
@@ -134,29 +189,27 @@ pub fn platens_vtp(world: &World) -> String {
     );
     let pl = world.platens();
     let o = world.observables();
-    let mut s = String::new();
-    s.push_str("<?xml version=\"1.0\"?>\n<VTKFile type=\"PolyData\" version=\"1.0\" byte_order=\"LittleEndian\">\n<PolyData>\n");
-    s.push_str("<Piece NumberOfPoints=\"8\" NumberOfVerts=\"0\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"2\">\n");
-    s.push_str(
-        "<Points>\n<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n",
-    );
+    let mut v = Vtp::new();
+    v.xml.push_str("<Piece NumberOfPoints=\"8\" NumberOfVerts=\"0\" NumberOfLines=\"0\" NumberOfStrips=\"0\" NumberOfPolys=\"2\">\n<Points>\n");
+    let mut points = Vec::with_capacity(24);
     for z in [pl.bottom_z_m, pl.top_z_m()] {
         for (x, y) in [(x0, y0), (x1, y0), (x1, y1), (x0, y1)] {
-            let _ = writeln!(s, "{x:e} {y:e} {z:e}");
+            points.extend_from_slice(&[x, y, z]);
         }
     }
-    s.push_str("</DataArray>\n</Points>\n<CellData Scalars=\"reaction_force_n\">\n");
-    data_array(
-        &mut s,
+    v.array("position_m", 3, &points);
+    v.xml
+        .push_str("</Points>\n<CellData Scalars=\"reaction_force_n\">\n");
+    v.array(
         "reaction_force_n",
         1,
-        [o.bottom_reaction_force_n, o.reaction_force_n]
-            .into_iter()
-            .map(|f| [f, 0.0, 0.0]),
+        &[o.bottom_reaction_force_n, o.reaction_force_n],
     );
-    s.push_str("</CellData>\n<Polys>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n0 1 2 3\n4 5 6 7\n</DataArray>\n");
-    s.push_str("<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n4\n8\n</DataArray>\n</Polys>\n</Piece>\n</PolyData>\n</VTKFile>\n");
-    s
+    v.xml.push_str("</CellData>\n<Polys>\n");
+    v.int_array("connectivity", &[0, 1, 2, 3, 4, 5, 6, 7]);
+    v.int_array("offsets", &[4, 8]);
+    v.xml.push_str("</Polys>\n");
+    v.finish()
 }
 
 /// A VTK time series in a folder: frames `agglomerate_NNNNNN.vtp` and `platens_NNNNNN.vtp`
@@ -195,11 +248,11 @@ impl VtkSeries {
         for &(t, k) in &self.frames {
             let _ = writeln!(
                 pvd,
-                "<DataSet timestep=\"{t:e}\" part=\"0\" file=\"agglomerate_{k:06}.vtp\"/>"
+                "<DataSet timestep=\"{t:e}\" part=\"0\" name=\"agglomerate\" file=\"agglomerate_{k:06}.vtp\"/>"
             );
             let _ = writeln!(
                 pvd,
-                "<DataSet timestep=\"{t:e}\" part=\"1\" file=\"platens_{k:06}.vtp\"/>"
+                "<DataSet timestep=\"{t:e}\" part=\"1\" name=\"platens\" file=\"platens_{k:06}.vtp\"/>"
             );
         }
         pvd.push_str("</Collection>\n</VTKFile>\n");
@@ -210,12 +263,12 @@ impl VtkSeries {
 /// Per-bond CSV table of the current state (one row per bond, SI units in the header).
 pub fn bonds_csv(world: &World) -> String {
     let mut s = String::from(
-        "bond,i,j,intact,length_m,current_length_m,bond_strain,compressive_stress_pa,tensile_stress_pa,shear_stress_pa,axial_force_n\n",
+        "bond,i,j,intact,length_m,current_length_m,bond_strain,compressive_stress_pa,tensile_stress_pa,shear_stress_pa,axial_force_n,gap_m,gap_strain,quadratic_mean_stress_pa\n",
     );
     for (k, b) in world.bond_reports().iter().enumerate() {
         let _ = writeln!(
             s,
-            "{k},{},{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e}",
+            "{k},{},{},{},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{:e},{},{:e}",
             b.i,
             b.j,
             u8::from(b.intact),
@@ -225,7 +278,10 @@ pub fn bonds_csv(world: &World) -> String {
             b.compressive_stress_pa,
             b.tensile_stress_pa,
             b.shear_stress_pa,
-            b.loads.axial_n
+            b.loads.axial_n,
+            b.gap_m,
+            b.gap_strain.map_or(String::new(), |e| format!("{e:e}")),
+            b.quadratic_mean_stress_pa
         );
     }
     s

@@ -29,9 +29,16 @@ fn pvd_frames(dir: &Path) -> Vec<(f64, String)> {
         .collect()
 }
 
-/// (NumberOfPoints, NumberOfLines) of a `.vtp` frame.
+/// (NumberOfPoints, NumberOfLines) of a `.vtp` frame (its XML head, before the binary
+/// appended data).
 fn vtp_counts(path: &Path) -> (usize, usize) {
-    let text = std::fs::read_to_string(path).unwrap();
+    let bytes = std::fs::read(path).unwrap();
+    let marker = b"<AppendedData";
+    let at = bytes
+        .windows(marker.len())
+        .position(|w| w == marker)
+        .unwrap();
+    let text = String::from_utf8(bytes[..at].to_vec()).unwrap() + "</VTKFile>";
     let doc = roxmltree::Document::parse(&text).unwrap();
     let piece = doc.descendants().find(|n| n.has_tag_name("Piece")).unwrap();
     let get = |a| piece.attribute(a).unwrap().parse().unwrap();
@@ -152,7 +159,7 @@ fn the_series_is_part_of_the_fmu_state() {
     assert_eq!(s, OK);
     fmu.ramp(3, H_S, SPEED_M_S);
     let pvd = std::fs::read_to_string(dir.join("agglomerate.pvd")).unwrap();
-    let last = std::fs::read_to_string(dir.join("agglomerate_000005.vtp")).unwrap();
+    let last = std::fs::read(dir.join("agglomerate_000005.vtp")).unwrap();
     let table = std::fs::read_to_string(dir.join("bonds_u4e-5.csv")).unwrap();
     std::fs::remove_file(dir.join("bonds_u4e-5.csv")).unwrap();
     // Restore (frames 0..=2 written, table not yet): the series continues at frame 3 and
@@ -171,7 +178,7 @@ fn the_series_is_part_of_the_fmu_state() {
         pvd
     );
     assert_eq!(
-        std::fs::read_to_string(dir.join("agglomerate_000005.vtp")).unwrap(),
+        std::fs::read(dir.join("agglomerate_000005.vtp")).unwrap(),
         last
     );
     assert_eq!(

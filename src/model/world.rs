@@ -83,6 +83,8 @@ pub struct BondReport {
     pub intact: bool,
     /// Undeformed length (m).
     pub length_m: f64,
+    /// Bond (beam section) radius r_b (m).
+    pub radius_m: f64,
     /// Current centre distance (m).
     pub current_length_m: f64,
     /// Bond strain (1).
@@ -898,6 +900,7 @@ impl World {
                     j: b.ends[k].1 as usize,
                     intact: b.intact[k],
                     length_m: b.section[k].length_m,
+                    radius_m: b.section[k].radius_m,
                     current_length_m: b.current_length_m[k],
                     strain: bond_strain(b.section[k].length_m, b.current_length_m[k]),
                     compressive_stress_pa: s.compressive_pa,

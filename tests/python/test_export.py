@@ -85,31 +85,58 @@ def test_gap_strain_outputs_are_the_lb_strains_times_lb_over_l(run):
     assert np.all(qm <= peak * (1 + 1e-12))
 
 
+def read_vtp(path):
+    """A .vtp frame through VTK's own XML reader (the one ParaView uses)."""
+    from vtkmodules.vtkIOXML import vtkXMLPolyDataReader
+
+    reader = vtkXMLPolyDataReader()
+    reader.SetFileName(str(path))
+    reader.Update()
+    assert reader.GetErrorCode() == 0, path
+    return reader.GetOutput()
+
+
 def test_paraview_series(run):
+    from vtkmodules.util.numpy_support import vtk_to_numpy
+
     result, out = run
     bonds = int(result["intact_bonds"][0])
     pvd = ET.parse(out / "agglomerate.pvd").getroot()
     frames = [d for d in pvd.iter("DataSet") if d.get("part") == "0"]
+    assert {d.get("name") for d in pvd.iter("DataSet")} == {"agglomerate", "platens"}
     times = [float(d.get("timestep")) for d in frames]
     # Frame 0 at initialization, then whenever 10 ms have passed: 0, 10, ..., 60 ms.
     assert times == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06], abs=1e-12)
     for d in frames:
-        piece = ET.parse(out / d.get("file")).getroot().find("PolyData/Piece")
-        assert int(piece.get("NumberOfPoints")) == 91
-        assert int(piece.get("NumberOfLines")) == bonds
-        names = {a.get("Name") for a in piece.iter("DataArray")}
-        for field in (
-            "radius_m",
-            "displacement_m",
-            "velocity_m_s",
+        poly = read_vtp(out / d.get("file"))
+        assert poly.GetNumberOfPoints() == 91
+        assert poly.GetNumberOfLines() == bonds
+        points = {poly.GetPointData().GetArrayName(k) for k in range(poly.GetPointData().GetNumberOfArrays())}
+        cells = {poly.GetCellData().GetArrayName(k) for k in range(poly.GetCellData().GetNumberOfArrays())}
+        assert {"particle_id", "fragment_id", "radius_m", "displacement_m", "velocity_m_s"} <= points
+        assert {
+            "bond_id",
             "compressive_stress_pa",
             "tensile_stress_pa",
             "shear_stress_pa",
+            "quadratic_mean_stress_pa",
             "bond_strain",
+            "gap_strain",
+            "bond_radius_m",
             "intact",
-        ):
-            assert field in names
-    assert len([d for d in pvd.iter("DataSet") if d.get("part") == "1"]) == len(frames)
+        } <= cells
+        radius = vtk_to_numpy(poly.GetPointData().GetArray("radius_m"))
+        np.testing.assert_array_equal(radius, 2e-3)
+    platens = [d for d in pvd.iter("DataSet") if d.get("part") == "1"]
+    assert len(platens) == len(frames)
+    # The platens keep their size: the same x-y corners in the first and the last frame.
+    first, last = (read_vtp(out / platens[k].get("file")) for k in (0, -1))
+    xy = lambda p: vtk_to_numpy(p.GetPoints().GetData())[:, :2]  # noqa: E731
+    np.testing.assert_array_equal(xy(first), xy(last))
+    # The last frame's quadratic-mean stresses: their max is the FMU output at that time.
+    poly = read_vtp(out / frames[-1].get("file"))
+    qm = vtk_to_numpy(poly.GetCellData().GetArray("quadratic_mean_stress_pa"))
+    assert qm.max() == pytest.approx(result["max_quadratic_mean_bond_stress"][-1], rel=1e-12)
 
 
 @pytest.mark.parametrize("value", ["5e-5", "1e-4"])
