@@ -55,7 +55,12 @@ fn main() -> ExitCode {
             print!("{USAGE}");
             return ExitCode::SUCCESS;
         }
-        Ok(Command::Study { parts, out, seeds }) => return study::run(&parts, &out, seeds),
+        Ok(Command::Study {
+            parts,
+            out,
+            seeds,
+            sets,
+        }) => return study::run(&parts, &out, seeds, &sets),
         Err(e) => {
             eprintln!("harness: {e}\n\n{USAGE}");
             return ExitCode::from(2);

@@ -24,14 +24,16 @@ Options:
   --verbose                  also print the FMU's informational log messages
   -h, --help                 print this help
 
-Usage: harness study [PART...] [--out DIR] [--seeds A-B]
+Usage: harness study [PART...] [--out DIR] [--seeds A-B] [--set NAME=VALUE]...
 
 Runs parts of the reproduction study of the published 3D-printed agglomerate work and writes
 SVG figures and summary.md into DIR [default: docs/figures]. PART is compression
 (force-displacement of both agglomerates, bond-strain ranges, bond-stress totals), rate
 (0.2, 2, 20 mm/s), calibration (doublets held and resting), breakage (cubic to failure),
 ensemble (spherical_random over seeds 1-50, or A-B with --seeds A-B), sensitivity
-(friction, restitution, time step; cube and spheres 1-3) or all [default]. The study runs the model library directly: it needs per-bond data and
+(friction, restitution, time step; cube and spheres 1-3) or all [default]. --set changes a
+Real parameter (or seed) of the model by its FMU name for every part, e.g.
+--set platen_friction=0.1. The study runs the model library directly: it needs per-bond data and
 doublets with their ends held by the platens, which are not part of the FMU interface.
 ";
 
@@ -92,6 +94,8 @@ pub enum Command {
         out: PathBuf,
         /// Seeds A..=B of the ensemble part (`--seeds A-B`); `None` = the default 1-50.
         seeds: Option<(u64, u64)>,
+        /// Parameter overrides (`--set NAME=VALUE`), in order.
+        sets: Vec<(String, String)>,
     },
 }
 
@@ -103,9 +107,17 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
     let mut parts = Vec::new();
     let mut out = PathBuf::from(STUDY_OUT);
     let mut seeds = None;
+    let mut sets = Vec::new();
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "all" => parts.extend(Part::ALL),
+            "--set" => {
+                let v = args.next().ok_or("--set needs a value (NAME=VALUE)")?;
+                let (name, value) = v
+                    .split_once('=')
+                    .ok_or_else(|| format!("--set `{v}`: expected NAME=VALUE"))?;
+                sets.push((name.to_string(), value.to_string()));
+            }
             "--seeds" => {
                 let v = args.next().ok_or("--seeds needs a value (A-B)")?;
                 let range = v
@@ -125,7 +137,12 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
     if parts.is_empty() {
         parts.extend(Part::ALL);
     }
-    Ok(Command::Study { parts, out, seeds })
+    Ok(Command::Study {
+        parts,
+        out,
+        seeds,
+        sets,
+    })
 }
 
 impl Options {
@@ -235,7 +252,8 @@ mod tests {
             Command::Study {
                 parts: Part::ALL.to_vec(),
                 out: PathBuf::from(STUDY_OUT),
-                seeds: None
+                seeds: None,
+                sets: vec![]
             }
         );
         assert_eq!(
@@ -243,15 +261,25 @@ mod tests {
             Command::Study {
                 parts: vec![Part::Rate, Part::Breakage],
                 out: PathBuf::from("/tmp/x"),
-                seeds: None
+                seeds: None,
+                sets: vec![]
             }
         );
         assert_eq!(
-            parse_args(&["study", "ensemble", "--seeds", "3-7"]).unwrap(),
+            parse_args(&[
+                "study",
+                "ensemble",
+                "--seeds",
+                "3-7",
+                "--set",
+                "platen_friction=0.1"
+            ])
+            .unwrap(),
             Command::Study {
                 parts: vec![Part::Ensemble],
                 out: PathBuf::from(STUDY_OUT),
-                seeds: Some((3, 7))
+                seeds: Some((3, 7)),
+                sets: vec![("platen_friction".into(), "0.1".into())]
             }
         );
         assert!(parse_args(&["study", "--seeds", "7-3"])

@@ -8,13 +8,58 @@ use std::time::Instant;
 use agglomerate_fmu::model::Params;
 use agglomerate_fmu::study::{run_ensemble, run_part, Part};
 
-/// Runs `parts` with the published parameters into `out`; writes `out/summary.md`. `seeds`
-/// (A, B) replaces the ensemble's default seeds by A..=B.
-pub fn run(parts: &[Part], out: &Path, seeds: Option<(u64, u64)>) -> ExitCode {
-    let params = Params::default();
+/// The published parameters with the `--set NAME=VALUE` overrides applied (FMU names of the
+/// Real parameters, and `seed`).
+pub fn study_params(sets: &[(String, String)]) -> Result<Params, String> {
+    use agglomerate_fmu::fmi::variables::{by_name, Binding};
+    let mut params = Params::default();
+    for (name, value) in sets {
+        let number = || {
+            value
+                .trim()
+                .parse::<f64>()
+                .map_err(|_| format!("--set {name}={value}: not a number"))
+        };
+        match by_name(name).map(|v| v.binding) {
+            Some(Binding::RealParam { set, .. }) => set(&mut params, number()?),
+            Some(Binding::Seed) => {
+                params.seed = value
+                    .trim()
+                    .parse()
+                    .map_err(|_| format!("--set seed={value}: not a non-negative integer"))?
+            }
+            _ => {
+                return Err(format!(
+                    "--set {name}: not a Real model parameter of the FMU (nor seed); the study \
+                     takes the model parameters only"
+                ))
+            }
+        }
+    }
+    Ok(params)
+}
+
+/// Runs `parts` with the published parameters (changed by `sets`) into `out`; writes
+/// `out/summary.md`. `seeds` (A, B) replaces the ensemble's default seeds by A..=B.
+pub fn run(
+    parts: &[Part],
+    out: &Path,
+    seeds: Option<(u64, u64)>,
+    sets: &[(String, String)],
+) -> ExitCode {
+    let params = match study_params(sets) {
+        Ok(p) => p,
+        Err(e) => {
+            eprintln!("harness study: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let mut summary = String::from(
         "# Study summary\n\nWritten by `harness study`; published parameters (SPEC.md section 1).\n",
     );
+    for (name, value) in sets {
+        summary.push_str(&format!("Changed: {name} = {value}.\n"));
+    }
     for &part in parts {
         let start = Instant::now();
         eprintln!("study: running {part:?} ...");
@@ -45,4 +90,39 @@ pub fn run(parts: &[Part], out: &Path, seeds: Option<(u64, u64)>) -> ExitCode {
     }
     eprintln!("study: figures and summary.md in {}", out.display());
     ExitCode::SUCCESS
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn set(pairs: &[(&str, &str)]) -> Result<Params, String> {
+        let v: Vec<(String, String)> = pairs
+            .iter()
+            .map(|(a, b)| (a.to_string(), b.to_string()))
+            .collect();
+        study_params(&v)
+    }
+
+    /// The FMU names reach the right fields; a name that is not a Real model parameter (an
+    /// output, the structure string, a typo) and a malformed number are refused.
+    #[test]
+    fn set_overrides_the_named_parameter() {
+        let p = set(&[("platen_friction", "0.1"), ("seed", "7")]).unwrap();
+        assert_eq!(p.platen_friction, 0.1);
+        assert_eq!(p.seed, 7);
+        assert_eq!(p.particle_friction, Params::default().particle_friction);
+        let p = set(&[("bond_youngs_modulus", "1.2e8")]).unwrap();
+        assert_eq!(p.bond_youngs_modulus_pa, 1.2e8);
+        for bad in [
+            ("reaction_force", "1"),
+            ("structure", "doublet"),
+            ("platen_fricton", "0.1"),
+        ] {
+            assert!(set(&[bad]).unwrap_err().contains(bad.0));
+        }
+        assert!(set(&[("platen_friction", "x")])
+            .unwrap_err()
+            .contains("not a number"));
+    }
 }
