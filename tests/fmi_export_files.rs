@@ -133,6 +133,21 @@ fn vtk_series_and_bond_tables() {
         assert!(close(outputs[5], max("bond_strain")), "{name}");
         assert!(outputs[1] > 0.0 && outputs[4] > 0.0, "{outputs:?}");
     }
+    // fmi2Terminate: the final state (10 ms, not a frame time of the 2.5 ms interval) is
+    // written as frame 4, and the table never reached (1e-3 m) is named in a warning.
+    assert_eq!(fmu.terminate(), OK);
+    let frames = pvd_frames(&dir);
+    assert_eq!(frames.len(), 5);
+    assert!((frames[4].0 - 10e-3).abs() < 1e-12, "{frames:?}");
+    assert_eq!(vtp_counts(&dir.join(&frames[4].1)), (91, bonds));
+    let warning = fmu
+        .logs()
+        .into_iter()
+        .find(|l| l.2.contains("bond_csv_displacements"))
+        .expect("a warning about the table never written");
+    assert_eq!(warning.0, WARNING);
+    assert!(warning.2.contains("1e-3"), "{}", warning.2);
+    assert!(!dir.join("bonds_u1e-3.csv").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
 

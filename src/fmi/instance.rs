@@ -748,12 +748,57 @@ impl Instance {
         Ok(())
     }
 
-    /// `fmi2Terminate`.
+    /// `fmi2Terminate`: writes the final VTK frame if the state has moved on since the last
+    /// one, and logs the bond tables whose displacement was never reached.
     pub fn terminate(&mut self) -> FmiResult<()> {
         self.call(FmiFunction::Terminate, |s| {
+            s.finish_exports()
+                .map_err(|e| FmiError::failed(format!("the final export failed: {e}")))?;
             s.model.state = State::Terminated;
             Ok(())
         })
+    }
+
+    /// At the end of a run: the final VTK frame (a run whose end is not a multiple of
+    /// `vtk_interval` keeps its last state) and a warning naming each requested
+    /// `bond_csv_displacements` value the platen never reached.
+    fn finish_exports(&mut self) -> Result<(), String> {
+        let model = &mut self.model;
+        let Some(world) = model.world.as_ref() else {
+            return Ok(());
+        };
+        if let Some(series) = &mut model.export.vtk {
+            if series
+                .frames
+                .last()
+                .is_some_and(|&(t_last, _)| t_last < world.time_s())
+            {
+                let k = series.frames.len();
+                let dir = series.dir.clone();
+                series
+                    .write_frame(world)
+                    .map_err(|e| vtk_frame_error(&dir, k, &e))?;
+            }
+        }
+        let u = world.platen_displacement_m();
+        let unreached: Vec<String> = model
+            .export
+            .csv_targets
+            .iter()
+            .filter(|t| !t.written)
+            .map(|t| t.text.clone())
+            .collect();
+        if !unreached.is_empty() {
+            self.log(
+                Status::Warning,
+                format!(
+                    "bond_csv_displacements: the platen never reached {} (applied_displacement \
+                     ended at {u:e} m); no table was written for it",
+                    unreached.join(", ")
+                ),
+            );
+        }
+        Ok(())
     }
 
     /// `fmi2Reset`: back to the state right after instantiation (default parameters, time 0,
