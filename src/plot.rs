@@ -66,6 +66,39 @@ fn bounds(points: impl Iterator<Item = (f64, f64)>) -> (f64, f64, f64, f64) {
     )
 }
 
+/// Writes the data of a figure beside it (same name, `.csv`): one row per point, the series
+/// name first, the axis labels (with their units) as the column names.
+fn write_csv(
+    path: &Path,
+    header: &str,
+    rows: impl Iterator<Item = String>,
+) -> Result<(), PlotError> {
+    let mut text = String::from(header);
+    text.push('\n');
+    for row in rows {
+        text.push_str(&row);
+        text.push('\n');
+    }
+    std::fs::write(path.with_extension("csv"), text).map_err(|e| err(path, e))
+}
+
+/// CSV field: quoted when it holds a comma or a quote.
+fn field(s: &str) -> String {
+    if s.contains(',') || s.contains('"') {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+fn series_rows<'a>(series: &'a [Series]) -> impl Iterator<Item = String> + 'a {
+    series.iter().flat_map(|(name, points)| {
+        points
+            .iter()
+            .map(move |(x, y)| format!("{},{x:e},{y:e}", field(name)))
+    })
+}
+
 fn err(path: &Path, e: impl std::fmt::Display) -> PlotError {
     PlotError {
         path: path.display().to_string(),
@@ -163,6 +196,11 @@ pub fn line_chart(
     y_label: &str,
     series: &[Series],
 ) -> Result<(), PlotError> {
+    write_csv(
+        path,
+        &format!("series,{},{}", field(x_label), field(y_label)),
+        series_rows(series),
+    )?;
     let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     line_panel(path, &root, Some(title), x_label, y_label, series)?;
@@ -183,6 +221,23 @@ pub fn range_chart(
             .iter()
             .flat_map(|(_, r)| r.iter().map(|(x, r)| (*x, r.max))),
     );
+    write_csv(
+        path,
+        &format!("series,{},min,q1,median,q3,max", field(x_label)),
+        groups.iter().flat_map(|(name, ranges)| {
+            ranges.iter().map(move |(x, r)| {
+                format!(
+                    "{},{x:e},{:e},{:e},{:e},{:e},{:e}",
+                    field(name),
+                    r.min,
+                    r.q1,
+                    r.median,
+                    r.q3,
+                    r.max
+                )
+            })
+        }),
+    )?;
     let width = (x1 - x0).max(1e-12);
     let (x0, x1) = (x0 - 0.08 * width, x1 + 0.08 * width);
     let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
@@ -233,6 +288,13 @@ pub fn stacked_chart(
     top: (&str, &[Series]),
     bottom: (&str, &[Series]),
 ) -> Result<(), PlotError> {
+    write_csv(
+        path,
+        &format!("panel,series,{},value", field(x_label)),
+        [top, bottom].into_iter().flat_map(|(panel, series)| {
+            series_rows(series).map(move |row| format!("{},{row}", field(panel)))
+        }),
+    )?;
     let root = SVGBackend::new(path, (860, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let root = root

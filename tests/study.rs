@@ -77,6 +77,23 @@ fn calibration_part_writes_its_figure_and_table() {
             .count()
             >= 6
     );
+    // The figure's data beside it: one row per plotted point, the labels as header; 6
+    // curves (3 gaps, held and resting) of 20 samples each (`calibration_study` asks
+    // `simulate_doublet` for 20); names with a comma are quoted.
+    let csv = std::fs::read_to_string(dir.join("calibration.csv")).unwrap();
+    let mut lines = csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some("series,platen displacement (mm),reaction force (N)")
+    );
+    let rows: Vec<&str> = lines.collect();
+    assert_eq!(rows.len(), 6 * 20);
+    assert_eq!(
+        rows.iter()
+            .filter(|r| r.starts_with("\"l = 0.25 mm, ends held\","))
+            .count(),
+        20
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
