@@ -8,7 +8,7 @@ use std::fmt::Write as _;
 use std::io;
 use std::path::{Path, PathBuf};
 
-use crate::model::{BondReport, World};
+use crate::model::{BondReport, ContactPartner, World};
 use crate::structure::cluster_labels;
 
 /// A VTK XML PolyData file being built: the XML head and its appended binary block (raw
@@ -212,8 +212,69 @@ pub fn platens_vtp(world: &World) -> Vec<u8> {
     v.finish()
 }
 
-/// A VTK time series in a folder: frames `agglomerate_NNNNNN.vtp` and `platens_NNNNNN.vtp`
-/// indexed by `agglomerate.pvd` (part 0 the agglomerate, part 1 the platens).
+/// One VTK XML PolyData frame of the contact-force network (binary, raw appended): points
+/// are the particle centres followed by one point per platen contact (on the platen), each
+/// active contact a line cell (particle to particle, or particle to its platen point) with
+/// the cell arrays `normal_force_n`, `tangential_force_n` and `kind` (0 particle-particle,
+/// 1 bottom platen, 2 top platen).
+pub fn contacts_vtp(world: &World) -> Vec<u8> {
+    let particles = world.particle_reports();
+    let contacts = world.contact_reports();
+    let mut points: Vec<f64> = particles
+        .iter()
+        .flat_map(|p| <[f64; 3]>::from(p.position_m))
+        .collect();
+    let mut connectivity = Vec::with_capacity(2 * contacts.len());
+    let mut kind = Vec::with_capacity(contacts.len());
+    for c in &contacts {
+        connectivity.push(c.i as i64);
+        match c.partner {
+            ContactPartner::Particle(j) => {
+                connectivity.push(j as i64);
+                kind.push(0.0);
+            }
+            platen => {
+                connectivity.push((points.len() / 3) as i64);
+                points.extend_from_slice(&<[f64; 3]>::from(c.point_m));
+                kind.push(if platen == ContactPartner::BottomPlaten {
+                    1.0
+                } else {
+                    2.0
+                });
+            }
+        }
+    }
+    let mut v = Vtp::new();
+    let _ = writeln!(
+        v.xml,
+        "<Piece NumberOfPoints=\"{}\" NumberOfVerts=\"0\" NumberOfLines=\"{}\" NumberOfStrips=\"0\" NumberOfPolys=\"0\">\n<Points>",
+        points.len() / 3,
+        contacts.len()
+    );
+    v.array("position_m", 3, &points);
+    v.xml
+        .push_str("</Points>\n<CellData Scalars=\"normal_force_n\">\n");
+    let cell = |f: fn(&crate::model::ContactReport) -> f64| -> Vec<f64> {
+        contacts.iter().map(f).collect()
+    };
+    v.array("normal_force_n", 1, &cell(|c| c.normal_force_n));
+    v.array("tangential_force_n", 1, &cell(|c| c.tangential_force_n));
+    v.array("kind", 1, &kind);
+    v.xml.push_str("</CellData>\n<Lines>\n");
+    v.int_array("connectivity", &connectivity);
+    v.int_array(
+        "offsets",
+        &(1..=contacts.len() as i64)
+            .map(|k| 2 * k)
+            .collect::<Vec<_>>(),
+    );
+    v.xml.push_str("</Lines>\n");
+    v.finish()
+}
+
+/// A VTK time series in a folder: frames `agglomerate_NNNNNN.vtp`, `platens_NNNNNN.vtp` and
+/// `contacts_NNNNNN.vtp` indexed by `agglomerate.pvd` (parts 0 `agglomerate`, 1 `platens`,
+/// 2 `contacts`).
 #[derive(Debug, Clone, PartialEq, Default, serde::Serialize, serde::Deserialize)]
 pub struct VtkSeries {
     /// Output folder.
@@ -243,6 +304,10 @@ impl VtkSeries {
             self.dir.join(format!("platens_{k:06}.vtp")),
             platens_vtp(world),
         )?;
+        std::fs::write(
+            self.dir.join(format!("contacts_{k:06}.vtp")),
+            contacts_vtp(world),
+        )?;
         self.frames.push((world.time_s(), k));
         let mut pvd = String::from("<?xml version=\"1.0\"?>\n<VTKFile type=\"Collection\" version=\"1.0\" byte_order=\"LittleEndian\">\n<Collection>\n");
         for &(t, k) in &self.frames {
@@ -253,6 +318,10 @@ impl VtkSeries {
             let _ = writeln!(
                 pvd,
                 "<DataSet timestep=\"{t:e}\" part=\"1\" name=\"platens\" file=\"platens_{k:06}.vtp\"/>"
+            );
+            let _ = writeln!(
+                pvd,
+                "<DataSet timestep=\"{t:e}\" part=\"2\" name=\"contacts\" file=\"contacts_{k:06}.vtp\"/>"
             );
         }
         pvd.push_str("</Collection>\n</VTKFile>\n");

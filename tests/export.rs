@@ -2,7 +2,7 @@
 //! particle and one line cell per intact bond, arrays of the declared lengths, per-bond values
 //! equal to the per-bond CSV, broken bonds left out, and platens of a fixed size.
 
-use agglomerate_fmu::export::{agglomerate_vtp, bonds_csv, platens_vtp, VtkSeries};
+use agglomerate_fmu::export::{agglomerate_vtp, bonds_csv, contacts_vtp, platens_vtp, VtkSeries};
 use agglomerate_fmu::model::{Params, PlatenPath, World};
 use agglomerate_fmu::structure::{cubic_tetrahedral, doublet};
 use nalgebra::Vector3;
@@ -119,7 +119,17 @@ fn vtk_series_decodes_and_counts_match() {
         .filter(|n| n.has_tag_name("DataSet"))
         .map(|n| n.attribute("name").unwrap())
         .collect();
-    assert_eq!(names, ["agglomerate", "platens", "agglomerate", "platens"]);
+    assert_eq!(
+        names,
+        [
+            "agglomerate",
+            "platens",
+            "contacts",
+            "agglomerate",
+            "platens",
+            "contacts"
+        ]
+    );
     decode(&std::fs::read(dir.join("platens_000001.vtp")).unwrap());
     std::fs::remove_dir_all(&dir).unwrap();
 }
@@ -147,4 +157,55 @@ fn broken_bonds_are_dropped_and_platens_keep_their_size() {
         (lo + 3e-3).abs() < 1e-12 && (hi - 3e-3).abs() < 1e-12,
         "{lo} {hi}"
     );
+}
+
+/// The contact-force network of a doublet pressed between the platens (0.05 mm at 2 mm/s):
+/// two contacts, one per platen, drawn from each particle centre to a point on its platen,
+/// whose normal forces are the platen reactions (each platen touches one particle only, so
+/// its reaction is that contact's normal force; rtol 1e-9: the export re-evaluates the
+/// dashpot with the end-of-step velocities, which for this slow, symmetric doublet differ
+/// from those of the step's force evaluation far less), and no tangential force.
+#[test]
+fn contact_network_of_a_doublet_between_platens() {
+    let p = Params::default();
+    let mut w = World::new(&p, &doublet(2e-3, 0.25e-3)).unwrap();
+    w.advance(
+        0.025,
+        &PlatenPath::LinearTo {
+            displacement_m: 0.05e-3,
+        },
+    )
+    .unwrap();
+    let o = w.observables();
+    let f = decode(&contacts_vtp(&w));
+    assert!(f.head.contains("NumberOfPoints=\"4\""), "{}", f.head);
+    assert!(f.head.contains("NumberOfLines=\"2\""));
+    let kinds = f.get("kind");
+    let normal = f.get("normal_force_n");
+    let tangential = f.get("tangential_force_n");
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-9 * b.abs();
+    for (k, n) in kinds.iter().zip(normal) {
+        let reaction = if *k == 1.0 {
+            o.bottom_reaction_force_n
+        } else {
+            assert_eq!(*k, 2.0);
+            o.reaction_force_n
+        };
+        assert!(close(*n, reaction), "{n} vs {reaction}");
+    }
+    assert!(o.reaction_force_n > 1.0);
+    assert!(tangential
+        .iter()
+        .all(|t| t.abs() < 1e-9 * o.reaction_force_n));
+    // Each line ends on its platen: the added points lie at the platens' heights.
+    let z: Vec<f64> = f
+        .get("position_m")
+        .iter()
+        .skip(2)
+        .step_by(3)
+        .copied()
+        .collect();
+    let pl = w.platens();
+    assert!((z[2] - pl.bottom_z_m).abs() < 1e-15 || (z[2] - pl.top_z_m()).abs() < 1e-15);
+    assert!((z[2] - z[3]).abs() > 4e-3);
 }

@@ -14,4 +14,4 @@ pub use error::ModelError;
 pub use params::{ParamError, Params};
 pub use particles::Constraint;
 pub use platen::PlatenPath;
-pub use world::{BondReport, Observables, ParticleReport, World};
+pub use world::{BondReport, ContactPartner, ContactReport, Observables, ParticleReport, World};

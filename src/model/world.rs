@@ -105,6 +105,32 @@ pub struct BondReport {
     pub loads: LocalLoads,
 }
 
+/// What a contact of a particle touches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ContactPartner {
+    /// Another particle (its index).
+    Particle(usize),
+    /// The bottom platen.
+    BottomPlaten,
+    /// The top platen.
+    TopPlaten,
+}
+
+/// One active contact for export (the contact-force network).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContactReport {
+    /// The particle (for a particle pair, the lower index).
+    pub i: usize,
+    /// What it touches.
+    pub partner: ContactPartner,
+    /// Contact point (m): the middle of the overlap.
+    pub point_m: Vector3<f64>,
+    /// Normal force magnitude of the contact model (N, the `normal_n` of its evaluation).
+    pub normal_force_n: f64,
+    /// Tangential (Mindlin, Coulomb-capped) force magnitude (N).
+    pub tangential_force_n: f64,
+}
+
 /// Per-particle state for export.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct ParticleReport {
@@ -927,6 +953,113 @@ impl World {
             self.particles.radius_m[i as usize],
             self.particles.radius_m[j as usize],
         )
+    }
+
+    /// The active contacts (particle pairs and particle-platen) with their forces, evaluated
+    /// from the current positions and velocities with the contact model of the force loop
+    /// (Hertz-Mindlin, SPEC.md section 3) on copies of the tangential histories (nothing
+    /// changes). The dashpot term uses the end-of-step velocities, so the forces can differ
+    /// from those of the step's own force evaluation by the damping change over the
+    /// velocity update (about 1e-6 of the force in the quasi-static cube).
+    pub fn contact_reports(&self) -> Vec<ContactReport> {
+        let mat = self.materials;
+        let p = &self.particles;
+        let mut out = Vec::new();
+        for (k, &(i, j)) in self.neighbors.pairs.iter().enumerate() {
+            let (i, j) = (i as usize, j as usize);
+            let d = p.position_m[j] - p.position_m[i];
+            let dist = d.norm();
+            let (ri, rj) = (p.radius_m[i], p.radius_m[j]);
+            let overlap = ri + rj - dist;
+            if overlap <= 0.0 || dist == 0.0 {
+                continue;
+            }
+            let n = d / dist;
+            let v_rel = (p.velocity_m_s[j] + p.angular_velocity_rad_s[j].cross(&(-n * rj)))
+                - (p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(n * ri)));
+            let w_rel = p.angular_velocity_rad_s[j] - p.angular_velocity_rad_s[i];
+            let pair = ContactPair {
+                e_star_pa: mat.pp_e_star_pa,
+                g_star_pa: mat.pp_g_star_pa,
+                r_star_m: harmonic(ri, rj),
+                m_star_kg: self.effective_mass(i, j),
+                beta: mat.pp_beta,
+                friction: self.params.particle_friction,
+                rolling_friction: self.params.rolling_friction,
+            };
+            let mut history = self.neighbors.history_m[k];
+            let f = pair.evaluate(overlap, &n, &v_rel, &w_rel, &mut history, 0.0);
+            out.push(ContactReport {
+                i: i.min(j),
+                partner: ContactPartner::Particle(i.max(j)),
+                point_m: p.position_m[i] + n * (ri - 0.5 * overlap),
+                normal_force_n: f.normal_n,
+                tangential_force_n: f.tangential_on_2_n.norm(),
+            });
+        }
+        if !self.platens.enabled {
+            return out;
+        }
+        let top_z = self.platens.top_z_m();
+        let bottom_z = self.platens.bottom_z_m;
+        let platen_v = -Vector3::z() * self.platens.velocity_m_s;
+        for i in 0..p.len() {
+            let r = p.radius_m[i];
+            let z = p.position_m[i].z;
+            let pair = ContactPair {
+                e_star_pa: mat.pl_e_star_pa,
+                g_star_pa: mat.pl_g_star_pa,
+                r_star_m: r,
+                m_star_kg: p.mass_kg[i],
+                beta: mat.pl_beta,
+                friction: self.params.platen_friction,
+                rolling_friction: self.params.rolling_friction,
+            };
+            // As `platen_forces`: bottom normal +z, top normal -z, the top platen moving.
+            for (overlap, n, v_platen, history, partner, plane_z) in [
+                (
+                    bottom_z - (z - r),
+                    Vector3::z(),
+                    Vector3::zeros(),
+                    self.platens.bottom_history_m[i],
+                    ContactPartner::BottomPlaten,
+                    bottom_z,
+                ),
+                (
+                    (z + r) - top_z,
+                    -Vector3::z(),
+                    platen_v,
+                    self.platens.top_history_m[i],
+                    ContactPartner::TopPlaten,
+                    top_z,
+                ),
+            ] {
+                if overlap <= 0.0 {
+                    continue;
+                }
+                let v_rel =
+                    p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r)) - v_platen;
+                let mut h = history;
+                let f = pair.evaluate(
+                    overlap,
+                    &n,
+                    &v_rel,
+                    &p.angular_velocity_rad_s[i],
+                    &mut h,
+                    0.0,
+                );
+                let mut point = p.position_m[i];
+                point.z = plane_z;
+                out.push(ContactReport {
+                    i,
+                    partner,
+                    point_m: point,
+                    normal_force_n: f.normal_n,
+                    tangential_force_n: f.tangential_on_2_n.norm(),
+                });
+            }
+        }
+        out
     }
 
     /// Per-particle state.

@@ -103,7 +103,7 @@ def test_paraview_series(run):
     bonds = int(result["intact_bonds"][0])
     pvd = ET.parse(out / "agglomerate.pvd").getroot()
     frames = [d for d in pvd.iter("DataSet") if d.get("part") == "0"]
-    assert {d.get("name") for d in pvd.iter("DataSet")} == {"agglomerate", "platens"}
+    assert {d.get("name") for d in pvd.iter("DataSet")} == {"agglomerate", "platens", "contacts"}
     times = [float(d.get("timestep")) for d in frames]
     # Frame 0 at initialization, then whenever 10 ms have passed: 0, 10, ..., 60 ms.
     assert times == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05, 0.06], abs=1e-12)
@@ -133,6 +133,18 @@ def test_paraview_series(run):
     first, last = (read_vtp(out / platens[k].get("file")) for k in (0, -1))
     xy = lambda p: vtk_to_numpy(p.GetPoints().GetData())[:, :2]  # noqa: E731
     np.testing.assert_array_equal(xy(first), xy(last))
+    # The contact network of the last frame: the cube rests on both platens (11 particles
+    # each, kinds 1 and 2), no particle-particle contact below 1 mm (kind 0); the normal
+    # forces on the top platen add up to the reaction force output (rtol 1e-5: the export
+    # re-evaluates the dashpots with the end-of-step velocities, the reaction used those of
+    # the force evaluation within the step; 1.3e-6 seen).
+    contacts = [d for d in pvd.iter("DataSet") if d.get("part") == "2"]
+    assert len(contacts) == len(frames)
+    net = read_vtp(out / contacts[-1].get("file"))
+    kind = vtk_to_numpy(net.GetCellData().GetArray("kind"))
+    normal = vtk_to_numpy(net.GetCellData().GetArray("normal_force_n"))
+    assert (kind == 1).sum() == 11 and (kind == 2).sum() == 11 and (kind == 0).sum() == 0
+    assert normal[kind == 2].sum() == pytest.approx(result["reaction_force"][-1], rel=1e-5)
     # The last frame's quadratic-mean stresses: their max is the FMU output at that time.
     poly = read_vtp(out / frames[-1].get("file"))
     qm = vtk_to_numpy(poly.GetCellData().GetArray("quadratic_mean_stress_pa"))
