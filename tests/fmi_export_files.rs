@@ -29,9 +29,16 @@ fn pvd_frames(dir: &Path) -> Vec<(f64, String)> {
         .collect()
 }
 
-/// (NumberOfPoints, NumberOfLines) of a `.vtp` frame.
+/// (NumberOfPoints, NumberOfLines) of a `.vtp` frame (its XML head, before the binary
+/// appended data).
 fn vtp_counts(path: &Path) -> (usize, usize) {
-    let text = std::fs::read_to_string(path).unwrap();
+    let bytes = std::fs::read(path).unwrap();
+    let marker = b"<AppendedData";
+    let at = bytes
+        .windows(marker.len())
+        .position(|w| w == marker)
+        .unwrap();
+    let text = String::from_utf8(bytes[..at].to_vec()).unwrap() + "</VTKFile>";
     let doc = roxmltree::Document::parse(&text).unwrap();
     let piece = doc.descendants().find(|n| n.has_tag_name("Piece")).unwrap();
     let get = |a| piece.attribute(a).unwrap().parse().unwrap();
@@ -126,6 +133,21 @@ fn vtk_series_and_bond_tables() {
         assert!(close(outputs[5], max("bond_strain")), "{name}");
         assert!(outputs[1] > 0.0 && outputs[4] > 0.0, "{outputs:?}");
     }
+    // fmi2Terminate: the final state (10 ms, not a frame time of the 2.5 ms interval) is
+    // written as frame 4, and the table never reached (1e-3 m) is named in a warning.
+    assert_eq!(fmu.terminate(), OK);
+    let frames = pvd_frames(&dir);
+    assert_eq!(frames.len(), 5);
+    assert!((frames[4].0 - 10e-3).abs() < 1e-12, "{frames:?}");
+    assert_eq!(vtp_counts(&dir.join(&frames[4].1)), (91, bonds));
+    let warning = fmu
+        .logs()
+        .into_iter()
+        .find(|l| l.2.contains("bond_csv_displacements"))
+        .expect("a warning about the table never written");
+    assert_eq!(warning.0, WARNING);
+    assert!(warning.2.contains("1e-3"), "{}", warning.2);
+    assert!(!dir.join("bonds_u1e-3.csv").exists());
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -152,7 +174,7 @@ fn the_series_is_part_of_the_fmu_state() {
     assert_eq!(s, OK);
     fmu.ramp(3, H_S, SPEED_M_S);
     let pvd = std::fs::read_to_string(dir.join("agglomerate.pvd")).unwrap();
-    let last = std::fs::read_to_string(dir.join("agglomerate_000005.vtp")).unwrap();
+    let last = std::fs::read(dir.join("agglomerate_000005.vtp")).unwrap();
     let table = std::fs::read_to_string(dir.join("bonds_u4e-5.csv")).unwrap();
     std::fs::remove_file(dir.join("bonds_u4e-5.csv")).unwrap();
     // Restore (frames 0..=2 written, table not yet): the series continues at frame 3 and
@@ -171,7 +193,7 @@ fn the_series_is_part_of_the_fmu_state() {
         pvd
     );
     assert_eq!(
-        std::fs::read_to_string(dir.join("agglomerate_000005.vtp")).unwrap(),
+        std::fs::read(dir.join("agglomerate_000005.vtp")).unwrap(),
         last
     );
     assert_eq!(

@@ -61,7 +61,12 @@ fn main() -> ExitCode {
             print!("{USAGE}");
             return ExitCode::SUCCESS;
         }
-        Ok(Command::Study { parts, out }) => return study::run(&parts, &out),
+        Ok(Command::Study {
+            parts,
+            out,
+            seeds,
+            sets,
+        }) => return study::run(&parts, &out, seeds, &sets),
         Err(e) => {
             eprintln!(
                 "{}",

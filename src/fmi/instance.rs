@@ -399,9 +399,12 @@ impl Instance {
         })
     }
 
-    /// `fmi2Terminate`.
+    /// `fmi2Terminate`: writes the final VTK frame if the state has moved on since the last
+    /// one, and logs the bond tables whose displacement was never reached.
     pub fn terminate(&mut self) -> FmiResult<()> {
         self.call(FmiFunction::Terminate, |s| {
+            s.finish_exports()
+                .map_err(|e| FmiError::failed(format!("the final export failed: {e}")))?;
             s.model.state = State::Terminated;
             Ok(())
         })

@@ -14,4 +14,7 @@ pub use error::ModelError;
 pub use params::{ParamError, Params};
 pub use particles::Constraint;
 pub use platen::PlatenPath;
-pub use world::{BondReport, Observables, ParticleReport, World, HERTZ_OVERLAP_WARNING_FRACTION};
+pub use world::{
+    BondReport, ContactPartner, ContactReport, Observables, ParticleReport, World,
+    HERTZ_OVERLAP_WARNING_FRACTION,
+};

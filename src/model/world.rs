@@ -10,7 +10,8 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::bond::{
-    self, bond_strain, fails, reference_frame, BeamSection, BondAction, Bonds, LocalLoads,
+    self, bond_gap_m, bond_gap_strain, bond_strain, fails, reference_frame, BeamSection,
+    BondAction, Bonds, LocalLoads,
 };
 use super::contact::{damping_ratio, effective_shear, effective_youngs, harmonic, ContactPair};
 use super::neighbor::NeighborList;
@@ -67,6 +68,14 @@ pub struct Observables {
     pub fragments: usize,
     /// Mass of the largest fragment over the total particle mass (1).
     pub largest_fragment_mass_fraction: f64,
+    /// Largest gap strain |L - L_now| / l over intact bonds, with the printed gap
+    /// l = L - r_i - r_j (1); bonds without a gap (l <= 0) are left out.
+    pub max_bond_gap_strain: f64,
+    /// Mean gap strain |L - L_now| / l over intact bonds with a gap (1).
+    pub mean_bond_gap_strain: f64,
+    /// Largest quadratic-mean bond stress sqrt((sigma_Cmax^2 + sigma_Tmax^2 + tau_max^2) / 3)
+    /// over intact bonds (Pa), the bond stress of the reference study's Figure 18.
+    pub max_quadratic_mean_bond_stress_pa: f64,
 }
 
 /// Per-bond state for export.
@@ -80,6 +89,8 @@ pub struct BondReport {
     pub intact: bool,
     /// Undeformed length (m).
     pub length_m: f64,
+    /// Bond (beam section) radius r_b (m).
+    pub radius_m: f64,
     /// Current centre distance (m).
     pub current_length_m: f64,
     /// Bond strain (1).
@@ -90,8 +101,40 @@ pub struct BondReport {
     pub tensile_stress_pa: f64,
     /// tau_max (Pa).
     pub shear_stress_pa: f64,
+    /// Printed gap l = L - r_i - r_j (m).
+    pub gap_m: f64,
+    /// Gap strain |L - L_now| / l (1); `None` without a gap (l <= 0).
+    pub gap_strain: Option<f64>,
+    /// Quadratic-mean stress sqrt((sigma_Cmax^2 + sigma_Tmax^2 + tau_max^2) / 3) (Pa).
+    pub quadratic_mean_stress_pa: f64,
     /// Local end loads.
     pub loads: LocalLoads,
+}
+
+/// What a contact of a particle touches.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum ContactPartner {
+    /// Another particle (its index).
+    Particle(usize),
+    /// The bottom platen.
+    BottomPlaten,
+    /// The top platen.
+    TopPlaten,
+}
+
+/// One active contact for export (the contact-force network).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ContactReport {
+    /// The particle (for a particle pair, the lower index).
+    pub i: usize,
+    /// What it touches.
+    pub partner: ContactPartner,
+    /// Contact point (m): the middle of the overlap.
+    pub point_m: Vector3<f64>,
+    /// Normal force magnitude of the contact model (N, the `normal_n` of its evaluation).
+    pub normal_force_n: f64,
+    /// Tangential (Mindlin, Coulomb-capped) force magnitude (N).
+    pub tangential_force_n: f64,
 }
 
 /// Per-particle state for export.
@@ -857,6 +900,7 @@ impl World {
             ..Observables::default()
         };
         let mut first = true;
+        let mut gapped = 0usize;
         for k in 0..self.bonds.len() {
             if !self.bonds.intact[k] {
                 o.broken_bonds += 1;
@@ -872,6 +916,18 @@ impl World {
             o.total_tensile_bond_stress_pa += s.tensile_pa;
             o.total_shear_bond_stress_pa += s.shear_pa;
             o.mean_bond_strain += strain;
+            o.max_quadratic_mean_bond_stress_pa = o
+                .max_quadratic_mean_bond_stress_pa
+                .max(s.quadratic_mean_pa());
+            if let Some(e) = bond_gap_strain(
+                self.bonds.section[k].length_m,
+                self.bonds.current_length_m[k],
+                self.bond_gap_m(k),
+            ) {
+                gapped += 1;
+                o.mean_bond_gap_strain += e;
+                o.max_bond_gap_strain = o.max_bond_gap_strain.max(e);
+            }
             if first {
                 o.max_compressive_bond_stress_pa = s.compressive_pa;
                 o.max_tensile_bond_stress_pa = s.tensile_pa;
@@ -891,6 +947,9 @@ impl World {
         o.largest_fragment_mass_fraction = largest;
         if o.intact_bonds > 0 {
             o.mean_bond_strain /= o.intact_bonds as f64;
+            if gapped > 0 {
+                o.mean_bond_gap_strain /= gapped as f64;
+            }
             o.peak_bond_stress_pa = o
                 .max_compressive_bond_stress_pa
                 .max(o.max_tensile_bond_stress_pa)
@@ -905,20 +964,146 @@ impl World {
             .map(|k| {
                 let b = &self.bonds;
                 let s = b.loads[k].stresses(b.section[k].radius_m);
+                let gap_m = self.bond_gap_m(k);
                 BondReport {
                     i: b.ends[k].0 as usize,
                     j: b.ends[k].1 as usize,
                     intact: b.intact[k],
                     length_m: b.section[k].length_m,
+                    radius_m: b.section[k].radius_m,
                     current_length_m: b.current_length_m[k],
                     strain: bond_strain(b.section[k].length_m, b.current_length_m[k]),
                     compressive_stress_pa: s.compressive_pa,
                     tensile_stress_pa: s.tensile_pa,
                     shear_stress_pa: s.shear_pa,
+                    gap_m,
+                    gap_strain: bond_gap_strain(
+                        b.section[k].length_m,
+                        b.current_length_m[k],
+                        gap_m,
+                    ),
+                    quadratic_mean_stress_pa: s.quadratic_mean_pa(),
                     loads: b.loads[k],
                 }
             })
             .collect()
+    }
+
+    /// Printed gap l = L - r_i - r_j of bond `k` (m).
+    fn bond_gap_m(&self, k: usize) -> f64 {
+        let (i, j) = self.bonds.ends[k];
+        bond_gap_m(
+            self.bonds.section[k].length_m,
+            self.particles.radius_m[i as usize],
+            self.particles.radius_m[j as usize],
+        )
+    }
+
+    /// The active contacts (particle pairs and particle-platen) with their forces, evaluated
+    /// from the current positions and velocities with the contact model of the force loop
+    /// (Hertz-Mindlin, SPEC.md section 3) on copies of the tangential histories (nothing
+    /// changes). The dashpot term uses the end-of-step velocities, so the forces can differ
+    /// from those of the step's own force evaluation by the damping change over the
+    /// velocity update (about 1e-6 of the force in the quasi-static cube).
+    pub fn contact_reports(&self) -> Vec<ContactReport> {
+        let mat = self.materials;
+        let p = &self.particles;
+        let mut out = Vec::new();
+        for (k, &(i, j)) in self.neighbors.pairs.iter().enumerate() {
+            let (i, j) = (i as usize, j as usize);
+            let d = p.position_m[j] - p.position_m[i];
+            let dist = d.norm();
+            let (ri, rj) = (p.radius_m[i], p.radius_m[j]);
+            let overlap = ri + rj - dist;
+            if overlap <= 0.0 || dist == 0.0 {
+                continue;
+            }
+            let n = d / dist;
+            let v_rel = (p.velocity_m_s[j] + p.angular_velocity_rad_s[j].cross(&(-n * rj)))
+                - (p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(n * ri)));
+            let w_rel = p.angular_velocity_rad_s[j] - p.angular_velocity_rad_s[i];
+            let pair = ContactPair {
+                e_star_pa: mat.pp_e_star_pa,
+                g_star_pa: mat.pp_g_star_pa,
+                r_star_m: harmonic(ri, rj),
+                m_star_kg: self.effective_mass(i, j),
+                beta: mat.pp_beta,
+                friction: self.params.particle_friction,
+                rolling_friction: self.params.rolling_friction,
+            };
+            let mut history = self.neighbors.history_m[k];
+            let f = pair.evaluate(overlap, &n, &v_rel, &w_rel, &mut history, 0.0);
+            out.push(ContactReport {
+                i: i.min(j),
+                partner: ContactPartner::Particle(i.max(j)),
+                point_m: p.position_m[i] + n * (ri - 0.5 * overlap),
+                normal_force_n: f.normal_n,
+                tangential_force_n: f.tangential_on_2_n.norm(),
+            });
+        }
+        if !self.platens.enabled {
+            return out;
+        }
+        let top_z = self.platens.top_z_m();
+        let bottom_z = self.platens.bottom_z_m;
+        let platen_v = -Vector3::z() * self.platens.velocity_m_s;
+        for i in 0..p.len() {
+            let r = p.radius_m[i];
+            let z = p.position_m[i].z;
+            let pair = ContactPair {
+                e_star_pa: mat.pl_e_star_pa,
+                g_star_pa: mat.pl_g_star_pa,
+                r_star_m: r,
+                m_star_kg: p.mass_kg[i],
+                beta: mat.pl_beta,
+                friction: self.params.platen_friction,
+                rolling_friction: self.params.rolling_friction,
+            };
+            // As `platen_forces`: bottom normal +z, top normal -z, the top platen moving.
+            for (overlap, n, v_platen, history, partner, plane_z) in [
+                (
+                    bottom_z - (z - r),
+                    Vector3::z(),
+                    Vector3::zeros(),
+                    self.platens.bottom_history_m[i],
+                    ContactPartner::BottomPlaten,
+                    bottom_z,
+                ),
+                (
+                    (z + r) - top_z,
+                    -Vector3::z(),
+                    platen_v,
+                    self.platens.top_history_m[i],
+                    ContactPartner::TopPlaten,
+                    top_z,
+                ),
+            ] {
+                if overlap <= 0.0 {
+                    continue;
+                }
+                let v_rel =
+                    p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r)) - v_platen;
+                let mut h = history;
+                let f = pair.evaluate(
+                    overlap,
+                    &n,
+                    &v_rel,
+                    &p.angular_velocity_rad_s[i],
+                    &mut h,
+                    0.0,
+                );
+                let mut point = p.position_m[i];
+                point.z = plane_z;
+                out.push(ContactReport {
+                    i,
+                    partner,
+                    point_m: point,
+                    normal_force_n: f.normal_n,
+                    tangential_force_n: f.tangential_on_2_n.norm(),
+                });
+            }
+        }
+        out
     }
 
     /// Per-particle state.

@@ -24,13 +24,16 @@ Options:
   --verbose                  also print the FMU's informational log messages
   -h, --help                 print this help
 
-Usage: harness study [PART...] [--out DIR]
+Usage: harness study [PART...] [--out DIR] [--seeds A-B] [--set NAME=VALUE]...
 
 Runs parts of the reproduction study of the published 3D-printed agglomerate work and writes
 SVG figures and summary.md into DIR [default: docs/figures]. PART is compression
 (force-displacement of both agglomerates, bond-strain ranges, bond-stress totals), rate
-(0.2, 2, 20 mm/s), calibration (doublets held and resting), breakage (cubic to failure) or
-all [default]. The study runs the model library directly: it needs per-bond data and
+(0.2, 2, 20 mm/s), calibration (doublets held and resting), breakage (cubic to failure),
+ensemble (spherical_random over seeds 1-50, or A-B with --seeds A-B), sensitivity
+(friction, restitution, time step; cube and spheres 1-3) or all [default]. --set changes a
+Real parameter (or seed) of the model by its FMU name for every part, e.g.
+--set platen_friction=0.1. The study runs the model library directly: it needs per-bond data and
 doublets with their ends held by the platens, which are not part of the FMU interface.
 ";
 
@@ -89,6 +92,10 @@ pub enum Command {
         parts: Vec<agglomerate_fmu::study::Part>,
         /// Output folder of the figures and `summary.md`.
         out: PathBuf,
+        /// Seeds A..=B of the ensemble part (`--seeds A-B`); `None` = the default 1-50.
+        seeds: Option<(u64, u64)>,
+        /// Parameter overrides (`--set NAME=VALUE`), in order.
+        sets: Vec<(String, String)>,
     },
 }
 
@@ -99,20 +106,43 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
     use agglomerate_fmu::study::Part;
     let mut parts = Vec::new();
     let mut out = PathBuf::from(STUDY_OUT);
+    let mut seeds = None;
+    let mut sets = Vec::new();
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "all" => parts.extend(Part::ALL),
+            "--set" => {
+                let v = args.next().ok_or("--set needs a value (NAME=VALUE)")?;
+                let (name, value) = v
+                    .split_once('=')
+                    .ok_or_else(|| format!("--set `{v}`: expected NAME=VALUE"))?;
+                sets.push((name.to_string(), value.to_string()));
+            }
+            "--seeds" => {
+                let v = args.next().ok_or("--seeds needs a value (A-B)")?;
+                let range = v
+                    .split_once('-')
+                    .and_then(|(a, b)| Some((a.parse::<u64>().ok()?, b.parse::<u64>().ok()?)))
+                    .filter(|(a, b)| a <= b)
+                    .ok_or_else(|| format!("--seeds `{v}`: expected A-B with integers A <= B"))?;
+                seeds = Some(range);
+            }
             "--out" => out = PathBuf::from(args.next().ok_or("--out needs a value (DIR)")?),
             "-h" | "--help" => return Ok(Command::Help),
             name => parts.push(Part::parse(name).ok_or_else(|| {
-                format!("unknown study part `{name}`: expected compression, rate, calibration, breakage or all")
+                format!("unknown study part `{name}`: expected compression, rate, calibration, breakage, ensemble, sensitivity or all")
             })?),
         }
     }
     if parts.is_empty() {
         parts.extend(Part::ALL);
     }
-    Ok(Command::Study { parts, out })
+    Ok(Command::Study {
+        parts,
+        out,
+        seeds,
+        sets,
+    })
 }
 
 impl Options {
@@ -221,16 +251,40 @@ mod tests {
             parse_args(&["study"]).unwrap(),
             Command::Study {
                 parts: Part::ALL.to_vec(),
-                out: PathBuf::from(STUDY_OUT)
+                out: PathBuf::from(STUDY_OUT),
+                seeds: None,
+                sets: vec![]
             }
         );
         assert_eq!(
             parse_args(&["study", "rate", "breakage", "--out", "/tmp/x"]).unwrap(),
             Command::Study {
                 parts: vec![Part::Rate, Part::Breakage],
-                out: PathBuf::from("/tmp/x")
+                out: PathBuf::from("/tmp/x"),
+                seeds: None,
+                sets: vec![]
             }
         );
+        assert_eq!(
+            parse_args(&[
+                "study",
+                "ensemble",
+                "--seeds",
+                "3-7",
+                "--set",
+                "platen_friction=0.1"
+            ])
+            .unwrap(),
+            Command::Study {
+                parts: vec![Part::Ensemble],
+                out: PathBuf::from(STUDY_OUT),
+                seeds: Some((3, 7)),
+                sets: vec![("platen_friction".into(), "0.1".into())]
+            }
+        );
+        assert!(parse_args(&["study", "--seeds", "7-3"])
+            .unwrap_err()
+            .contains("7-3"));
         assert!(parse_args(&["study", "nonsense"])
             .unwrap_err()
             .contains("nonsense"));
