@@ -118,7 +118,22 @@ def main(argv=None) -> int:
     where = (f"the cluster at {args.scheduler}" if args.scheduler else "this process" if
              args.in_process else f"a local cluster of {args.workers or 'one worker per core'} worker(s)")
     print(f"{len(cases)} cases on {where}; results in {args.out}", file=sys.stderr)
-    table = ensemble(
+    try:
+        table = _run(args, cases, client, fmu_path)
+    except KeyboardInterrupt:
+        print(f"\ninterrupted: the finished cases are in {args.out / 'runs.csv'}; the same "
+              "command resumes", file=sys.stderr)
+        return 130
+    print(summary(table))
+    if not args.no_figures:
+        paths = figures(table, table.attrs.get("curves", {}), args.out / "figures")
+        print("figures: " + ", ".join(str(p) for p in paths))
+    print(f"table: {args.out / 'runs.csv'}; curves: {args.out / 'curves'}")
+    return 0 if (table["status"] == "ok").all() else 1
+
+
+def _run(args, cases, client, fmu_path):
+    return ensemble(
         cases,
         client=client,
         fmu=fmu_path,
@@ -131,9 +146,3 @@ def main(argv=None) -> int:
         out=args.out,
         progress=not args.no_progress,
     )
-    print(summary(table))
-    if not args.no_figures:
-        paths = figures(table, table.attrs.get("curves", {}), args.out / "figures")
-        print("figures: " + ", ".join(str(p) for p in paths))
-    print(f"table: {args.out / 'runs.csv'}; curves: {args.out / 'curves'}")
-    return 0 if (table["status"] == "ok").all() else 1

@@ -178,8 +178,7 @@ def read_runs(path, schema: Schema | None = None):
     a cut last line (an interrupted write) is ignored."""
     path = Path(path)
     if schema is None:
-        return pd.read_csv(path, float_precision="round_trip", keep_default_na=False,
-                           na_values={"": ""})
+        return pd.read_csv(path)
     with open(path, newline="") as f:
         text = f.read()
     lines = text.splitlines(keepends=True)
@@ -204,7 +203,7 @@ def read_runs(path, schema: Schema | None = None):
 
 def read_curve(out, case_id_: str) -> pd.DataFrame:
     """The curve of one case from an output folder (`curves/<case_id>.csv`)."""
-    return pd.read_csv(Path(out) / "curves" / f"{case_id_}.csv", float_precision="round_trip")
+    return pd.read_csv(Path(out) / "curves" / f"{case_id_}.csv")
 
 
 def _summary(curve: pd.DataFrame, failure_m: float) -> dict:
@@ -490,7 +489,7 @@ def ensemble(
     table.attrs["ran"] = len(ran)
     table.attrs["ran_wall_time_s"] = float(np.nansum([r["wall_time_s"] for r in ran]))
     table.attrs["swept"] = [
-        k for k in schema.parameters if len({_plain(c.get(k)) for c in cases}) > 1
+        k for k in schema.parameters if len({_plain(c[k]) if k in c else None for c in cases}) > 1
     ]
     if keep_curves:
         table.attrs["curves"] = curves
