@@ -37,6 +37,7 @@ if ! .venv/bin/python -m pip --version >/dev/null 2>&1; then
 fi
 step "installing tests/python/requirements.txt into .venv"
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r tests/python/requirements.txt
+.venv/bin/python -m pip install --quiet --disable-pip-version-check ./python
 
 step "cargo fmt --check"
 cargo fmt --check

@@ -222,7 +222,7 @@ def test_an_invalid_case_reports_its_error_in_its_row(fmu_path, cluster2):
 
 def cli(out, *extra):
     return [sys.executable, "-m", "agglomerate_fmu", "ensemble", "--structure", "cubic_tetrahedral",
-            "--seeds", "1-6", "--set", "bond_youngs_modulus=136e6", "--final-displacement", "2e-4",
+            "--seeds", "1-6", "--set", "bond_youngs_modulus=136e6", "--final-displacement", "1e-4",
             "--until-failure", "--after-failure", "2e-5", "--no-figures", "--no-progress",
             "--out", str(out), *extra]
 
@@ -257,6 +257,7 @@ def interrupted_then_resumed(fmu_path, tmp_path, mode, sig):
     # No finished case lost: a curve is written before its row, so every curve has a row
     # (at most one case can be caught between the two writes).
     assert len(kept) >= 2
+    assert len(kept) < 6, "interrupted only after the last case: nothing left to resume"
     assert len(curves - {r["case_id"] for r in kept}) <= 1
     assert all(r["status"] == "ok" for r in kept)
 
@@ -270,7 +271,7 @@ def interrupted_then_resumed(fmu_path, tmp_path, mode, sig):
     for r in kept:  # the interrupted run's rows are kept as they were, wall time included
         assert schema.line(by_id[r["case_id"]]) == schema.line(r)
 
-    reference = af.ensemble(cases, "in-process", fmu=fmu_path, final_displacement=2e-4,
+    reference = af.ensemble(cases, "in-process", fmu=fmu_path, final_displacement=1e-4,
                             until_failure=True, after_failure=2e-5)
     assert_tables_identical(reference, schema.frame(final))
 
@@ -290,39 +291,58 @@ def test_killed_in_process_run_loses_no_finished_case(fmu_path, tmp_path):
 LEAK_CASES = 30
 
 
-def test_many_cases_in_one_process_leak_no_threads_or_library(fmu_path):
-    """The function every Dask task runs (run_case), 30 times in a fresh process: afterwards
-    the process has the thread count it had before the first case and no mapping of the
-    FMU's library (each case frees its instance and unloads the library). Fails while the
-    FMU starts rayon's global pool in every instance and pins the .so (issue 9, defect 3)."""
+@pytest.fixture(scope="module")
+def process_probes(fmu_path):
+    """Runs the function every Dask task runs (run_case) on the weak doublet in a fresh
+    process, 5 then 25 more times; returns the process probes before the first case, after
+    5 and after 30 cases."""
     script = textwrap.dedent(
         f"""
         import json, sys
         sys.path.insert(0, {str(os.path.dirname(__file__))!r})
         from agglomerate_fmu import fmu, run_case
-        from ensemble_helpers import process_probe, SETTINGS, WEAK_DOUBLET
+        from ensemble_helpers import process_probe, WEAK_DOUBLET
         settings = {{"final_displacement_m": 2e-4, "speed_m_per_s": 2e-3, "step_s": 1e-3,
                     "until_failure": True, "after_failure_m": 2e-5}}
         sha = fmu.prepare({str(fmu_path)!r}).sha256
-        before = process_probe()
-        statuses = [run_case({{**WEAK_DOUBLET, "seed": s}}, settings, sha)[0]["status"]
-                    for s in range({LEAK_CASES})]
-        after = process_probe()
-        print(json.dumps({{"before": before, "after": after, "statuses": statuses}}))
+        probes, statuses = [process_probe()], []
+        for cases in (range(5), range(5, {LEAK_CASES})):
+            statuses += [run_case({{**WEAK_DOUBLET, "seed": s}}, settings, sha)[0]["status"]
+                         for s in cases]
+            probes.append(process_probe())
+        print(json.dumps({{"probes": probes, "statuses": statuses}}))
         """
     )
     r = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
                        timeout=4 * TIMEOUT_S)
     assert r.returncode == 0, r.stderr
-    probe = json.loads(r.stdout.strip().splitlines()[-1])
-    assert probe["statuses"] == ["ok"] * LEAK_CASES
-    before, after = probe["before"], probe["after"]
+    result = json.loads(r.stdout.strip().splitlines()[-1])
+    assert result["statuses"] == ["ok"] * LEAK_CASES
+    return result["probes"]
+
+
+def test_many_cases_in_one_process_leak_no_threads_or_library(process_probes):
+    """After 30 cases the process has the thread count it had before the first case and no
+    mapping of the FMU's library (each case frees its instance and fmpy unloads the
+    library). Fails while the FMU starts rayon's global pool in every instance and pins the
+    .so (issue 9, defect 3)."""
+    before, _, after = process_probes
     assert before["libraries"] == []
     assert after["threads"] == before["threads"], (
         f"{after['threads'] - before['threads']} threads more after {LEAK_CASES} cases: "
         f"{before['thread_names']} -> {after['thread_names']}"
     )
     assert after["libraries"] == [], f"the FMU library is still mapped: {after['libraries']}"
+
+
+def test_library_copies_and_threads_do_not_grow_with_cases(process_probes):
+    """Whatever the FMU keeps after its first instance, cases 6 to 30 add nothing: one
+    extraction per process, so at most one copy of the library is ever mapped (a fresh
+    extraction per case, as simulate_fmu does, would map one copy per case)."""
+    _, after5, after30 = process_probes
+    assert len(after30["libraries"]) <= 1, after30["libraries"]
+    assert after30["libraries"] == after5["libraries"] or after30["libraries"] == []
+    assert after30["threads"] <= after5["threads"], (after5["thread_names"], after30["thread_names"])
 
 
 def test_many_cases_in_one_dask_worker_leak_no_threads_or_library(fmu_path):
