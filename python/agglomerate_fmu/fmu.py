@@ -314,7 +314,7 @@ def compress(
         its peak with bonds broken, or at `final_displacement`.
 
     Columns: `time` (s), then the FMU's outputs in declaration order with their units:
-    platen_displacement is not an output; reaction_force (N), peak_bond_stress (Pa),
+    reaction_force (N), peak_bond_stress (Pa),
     applied_displacement (m), bottom_reaction_force (N), max_compressive_bond_stress (Pa),
     max_tensile_bond_stress (Pa), max_shear_bond_stress (Pa), max_bond_strain (1),
     kinetic_energy (J), total_*_bond_stress (Pa), mean_bond_strain (1),

@@ -99,8 +99,10 @@ def summary(table: pd.DataFrame) -> str:
 
 
 def figures(table: pd.DataFrame, curves: dict, out_dir, fmt="png"):
-    """Writes band.<fmt>, peak_force_weibull.<fmt> and peak_force_vs_<parameter>.<fmt> for
-    every swept parameter into `out_dir`; returns their paths."""
+    """Writes band.<fmt> (every force-displacement curve, and their median and 5-95 % band
+    over the displacements that every case reaches), peak_force_weibull.<fmt> and
+    peak_force_vs_<parameter>.<fmt> for every swept parameter into `out_dir`; returns their
+    paths."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -125,17 +127,18 @@ def figures(table: pd.DataFrame, curves: dict, out_dir, fmt="png"):
             c = curves[cid]
             u = c["applied_displacement"].to_numpy()
             f = c["reaction_force"].to_numpy()
-            ax.plot(u * 1e3, f, color="0.6", lw=0.4, alpha=0.6)
+            ax.plot(u * 1e3, f, color="0.5", lw=0.4, alpha=0.7)
             stack.append(np.interp(grid, u, f, right=np.nan))
         stack = np.array(stack)
-        with np.errstate(all="ignore"):
-            valid = np.isfinite(stack).sum(axis=0) >= max(1, len(stack) // 2)
-            lo = np.nanpercentile(stack[:, valid], 5, axis=0)
-            med = np.nanpercentile(stack[:, valid], 50, axis=0)
-            hi = np.nanpercentile(stack[:, valid], 95, axis=0)
-        ax.fill_between(grid[valid] * 1e3, lo, hi, color="C0", alpha=0.3, label="5-95 % of the cases")
+        # The band only where every case still runs: after the first case stops (at its
+        # failure), the survivors are the stronger cases and their median would be biased.
+        valid = np.isfinite(stack).all(axis=0)
+        lo, med, hi = np.percentile(stack[:, valid], [5, 50, 95], axis=0)
+        end = grid[valid][-1] * 1e3
+        ax.fill_between(grid[valid] * 1e3, lo, hi, color="C0", alpha=0.3,
+                        label=f"5-95 % of the cases (while all run, to {end:.2f} mm)")
         ax.plot(grid[valid] * 1e3, med, color="C0", lw=1.5, label="median")
-        ax.plot([], [], color="0.6", lw=0.6, label=f"each case ({len(stack)})")
+        ax.plot([], [], color="0.5", lw=0.6, label=f"each case ({len(stack)})")
     ax.set_xlabel("platen displacement (mm)")
     ax.set_ylabel("reaction force (N)")
     ax.set_title("Force-displacement band")

@@ -46,7 +46,7 @@ def main():
     a = p.parse_args()
     rows = []
     cases = [{"structure": a.structure, "seed": s} for s in range(1, a.cases + 1)]
-    for workers in (0, 1, 2):
+    for workers in (0, 1, 2) if a.cases else ():
         rows.append((f"{a.structure} to {a.final_displacement * 1e3:g} mm", workers,
                      *measure(cases, workers, final_displacement=a.final_displacement)))
     if a.tiny:
