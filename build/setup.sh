@@ -2,11 +2,12 @@
 # Installs what build/run.sh and build/test.sh need on a fresh machine that has the Rust
 # toolchain and Python 3.11 (both call this script first; running it again is quick):
 #   - Debian packages: libclang-dev (bindgen in the build of `fmi-sys`, which the harness's
-#     `fmi` crate uses; the FMU's library needs neither) and zip (build/package.sh), with apt-get when root;
-#     as another user it names what is missing and goes on.
+#     `fmi` crate uses; the FMU's library needs neither) and zip (build/package.sh), with
+#     apt-get when root; as another user it names what is missing and goes on.
 #   - with --python: the venv .venv with tests/python/requirements.txt (fmpy, libcosimpy,
-#     numpy, pytest); installs python3-venv with apt-get when `python3 -m venv` fails (Debian
-#     keeps ensurepip in a package of its own) and this runs as root.
+#     numpy, pytest, vtk, the ensembles' dask, pandas, matplotlib, scipy, tqdm) and the
+#     package in python/; installs python3-venv with apt-get when `python3 -m venv` fails
+#     (Debian keeps ensurepip in a package of its own) and this runs as root.
 # Usage: bash build/setup.sh [--python]
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
@@ -67,4 +68,6 @@ if $python; then
     step "installing tests/python/requirements.txt into .venv"
     .venv/bin/python -m pip install --quiet --disable-pip-version-check \
         -r tests/python/requirements.txt
+    step "installing the agglomerate_fmu package (python/) into .venv"
+    .venv/bin/python -m pip install --quiet --disable-pip-version-check ./python
 fi

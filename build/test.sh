@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The whole test suite, on a fresh machine: installs what it needs (build/setup.sh --python:
-# libclang-dev, zip, a Python venv with fmpy, libcosimpy and pytest), then runs the format and
-# lint checks (the crate as the FMU builds it, and with all features), the Rust tests (all
-# features: the harness and the study too), builds the FMU and the harness, and runs the
-# Python tests.
+# libclang-dev, zip, a Python venv with fmpy, libcosimpy, pytest, the ensembles' packages and
+# python/), then runs the format and lint checks (the crate as the FMU builds it, and with all
+# features), the Rust tests (all features: the harness and the study too), builds the FMU and
+# the harness, and runs the Python tests.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
