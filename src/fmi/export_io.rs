@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use crate::export::{bonds_csv, VtkSeries};
+use crate::model::World;
 
 use super::instance::Instance;
 use super::logging::Status;
@@ -35,13 +36,16 @@ pub struct ExportProgress {
     pub csv_targets: Vec<CsvTarget>,
 }
 
-/// The message of a VTK frame that could not be written (names the files and the folder).
-fn vtk_frame_error(dir: &Path, k: usize, e: &std::io::Error) -> String {
-    format!(
-        "cannot write VTK frame {k} (agglomerate_{k:06}.vtp, platens_{k:06}.vtp, \
-         agglomerate.pvd) into {}: {e}",
-        dir.display()
-    )
+/// Writes the series' next frame; an error names the frame's files and the folder.
+fn write_next_frame(series: &mut VtkSeries, world: &World) -> Result<(), String> {
+    let k = series.frames.len();
+    series.write_frame(world).map_err(|e| {
+        format!(
+            "cannot write VTK frame {k} (agglomerate_{k:06}.vtp, platens_{k:06}.vtp, \
+             agglomerate.pvd) into {}: {e}",
+            series.dir.display()
+        )
+    })
 }
 
 /// Parses `bond_csv_displacements`: comma-separated finite displacements >= 0 (m).
@@ -100,9 +104,7 @@ impl Instance {
                         dir.display()
                     )
                 })?;
-                series
-                    .write_frame(world)
-                    .map_err(|e| vtk_frame_error(dir, 0, &e))?;
+                write_next_frame(&mut series, world)?;
                 Some(series)
             }
         };
@@ -132,11 +134,7 @@ impl Instance {
                 None => true,
             };
             if due {
-                let k = series.frames.len();
-                let dir = series.dir.clone();
-                series
-                    .write_frame(world)
-                    .map_err(|e| vtk_frame_error(&dir, k, &e))?;
+                write_next_frame(series, world)?;
             }
         }
         let u = world.platen_displacement_m();
@@ -168,11 +166,7 @@ impl Instance {
                 .last()
                 .is_some_and(|&(t_last, _)| t_last < world.time_s())
             {
-                let k = series.frames.len();
-                let dir = series.dir.clone();
-                series
-                    .write_frame(world)
-                    .map_err(|e| vtk_frame_error(&dir, k, &e))?;
+                write_next_frame(series, world)?;
             }
         }
         let u = world.platen_displacement_m();

@@ -179,6 +179,23 @@ struct ContactMaterials {
     pl_beta: f64,
 }
 
+/// A touching particle pair as the contact law sees it ([`World::particle_contact`]).
+struct ParticleContact {
+    pair: ContactPair,
+    /// Overlap of the two spheres (m), > 0.
+    overlap_m: f64,
+    /// Unit normal from particle i to particle j.
+    normal: Vector3<f64>,
+    /// Velocity of j's contact point relative to i's (m/s).
+    v_rel_m_s: Vector3<f64>,
+    /// Angular velocity of j relative to i (rad/s).
+    w_rel_rad_s: Vector3<f64>,
+    /// Radius of particle i (m).
+    radius_i_m: f64,
+    /// Radius of particle j (m).
+    radius_j_m: f64,
+}
+
 /// The whole simulation state. `Clone` and serde give FMU state snapshots.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct World {
@@ -734,46 +751,82 @@ impl World {
         }
     }
 
+    /// The Hertz-Mindlin contact of particles i and j (SPEC.md section 3) at the current
+    /// positions and velocities, or `None` when their spheres do not overlap: the contact
+    /// constants, the overlap, the normal from i to j and the relative velocities of j
+    /// against i at the contact point. One definition for the force loop and the reports.
+    fn particle_contact(&self, i: usize, j: usize) -> Option<ParticleContact> {
+        let mat = &self.materials;
+        let p = &self.particles;
+        let d = p.position_m[j] - p.position_m[i];
+        let dist = d.norm();
+        let (ri, rj) = (p.radius_m[i], p.radius_m[j]);
+        let overlap = ri + rj - dist;
+        if overlap <= 0.0 || dist == 0.0 {
+            return None;
+        }
+        let n = d / dist;
+        let v_rel = (p.velocity_m_s[j] + p.angular_velocity_rad_s[j].cross(&(-n * rj)))
+            - (p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(n * ri)));
+        let w_rel = p.angular_velocity_rad_s[j] - p.angular_velocity_rad_s[i];
+        let pair = ContactPair {
+            e_star_pa: mat.pp_e_star_pa,
+            g_star_pa: mat.pp_g_star_pa,
+            r_star_m: harmonic(ri, rj),
+            m_star_kg: self.effective_mass(i, j),
+            beta: mat.pp_beta,
+            friction: self.params.particle_friction,
+            rolling_friction: self.params.rolling_friction,
+        };
+        Some(ParticleContact {
+            pair,
+            overlap_m: overlap,
+            normal: n,
+            v_rel_m_s: v_rel,
+            w_rel_rad_s: w_rel,
+            radius_i_m: ri,
+            radius_j_m: rj,
+        })
+    }
+
+    /// The Hertz-Mindlin constants of particle i against a platen (R* = r_i, m* = m_i: the
+    /// platen is flat and kinematic).
+    fn platen_contact_pair(&self, i: usize) -> ContactPair {
+        let mat = &self.materials;
+        let p = &self.particles;
+        ContactPair {
+            e_star_pa: mat.pl_e_star_pa,
+            g_star_pa: mat.pl_g_star_pa,
+            r_star_m: p.radius_m[i],
+            m_star_kg: p.mass_kg[i],
+            beta: mat.pl_beta,
+            friction: self.params.platen_friction,
+            rolling_friction: self.params.rolling_friction,
+        }
+    }
+
     /// Hertz-Mindlin particle-particle contacts over the neighbour list.
     fn contact_forces(&mut self, h: f64) {
         self.neighbors
             .update(&self.particles.position_m, &self.particles.radius_m);
-        let mat = self.materials;
         for k in 0..self.neighbors.pairs.len() {
             let (i, j) = self.neighbors.pairs[k];
             let (i, j) = (i as usize, j as usize);
-            let p = &self.particles;
-            let d = p.position_m[j] - p.position_m[i];
-            let dist = d.norm();
-            let (ri, rj) = (p.radius_m[i], p.radius_m[j]);
-            let overlap = ri + rj - dist;
-            if overlap <= 0.0 || dist == 0.0 {
+            let Some(c) = self.particle_contact(i, j) else {
                 self.neighbors.history_m[k] = Vector3::zeros();
                 continue;
-            }
-            if overlap > HERTZ_OVERLAP_WARNING_FRACTION * ri.min(rj) && !self.overlap_warned {
-                let what = format!("particles {i} and {j}");
-                self.warn_overlap(&what, overlap, ri.min(rj));
-            }
-            let p = &self.particles;
-            let n = d / dist;
-            let v_rel = (p.velocity_m_s[j] + p.angular_velocity_rad_s[j].cross(&(-n * rj)))
-                - (p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(n * ri)));
-            let w_rel = p.angular_velocity_rad_s[j] - p.angular_velocity_rad_s[i];
-            let pair = ContactPair {
-                e_star_pa: mat.pp_e_star_pa,
-                g_star_pa: mat.pp_g_star_pa,
-                r_star_m: harmonic(ri, rj),
-                m_star_kg: self.effective_mass(i, j),
-                beta: mat.pp_beta,
-                friction: self.params.particle_friction,
-                rolling_friction: self.params.rolling_friction,
             };
+            let (ri, rj) = (c.radius_i_m, c.radius_j_m);
+            if c.overlap_m > HERTZ_OVERLAP_WARNING_FRACTION * ri.min(rj) && !self.overlap_warned {
+                let what = format!("particles {i} and {j}");
+                self.warn_overlap(&what, c.overlap_m, ri.min(rj));
+            }
+            let (n, pair) = (c.normal, c.pair);
             let f = pair.evaluate(
-                overlap,
+                c.overlap_m,
                 &n,
-                &v_rel,
-                &w_rel,
+                &c.v_rel_m_s,
+                &c.w_rel_rad_s,
                 &mut self.neighbors.history_m[k],
                 h,
             );
@@ -792,7 +845,6 @@ impl World {
             self.platens.bottom_reaction_n = 0.0;
             return;
         }
-        let mat = self.materials;
         let top_z = self.platens.top_z_m();
         let bottom_z = self.platens.bottom_z_m;
         let platen_v = -Vector3::z() * self.platens.velocity_m_s;
@@ -806,19 +858,11 @@ impl World {
         } else {
             HERTZ_OVERLAP_WARNING_FRACTION
         };
-        let p = &mut self.particles;
-        for i in 0..p.len() {
+        for i in 0..self.particles.len() {
+            let pair = self.platen_contact_pair(i);
+            let p = &mut self.particles;
             let r = p.radius_m[i];
             let z = p.position_m[i].z;
-            let pair = ContactPair {
-                e_star_pa: mat.pl_e_star_pa,
-                g_star_pa: mat.pl_g_star_pa,
-                r_star_m: r,
-                m_star_kg: p.mass_kg[i],
-                beta: mat.pl_beta,
-                friction: self.params.platen_friction,
-                rolling_friction: self.params.rolling_friction,
-            };
             // Bottom platen (body 1) under particle (body 2): normal +z.
             let ob = bottom_z - (z - r);
             let ot = (z + r) - top_z;
@@ -1006,33 +1050,18 @@ impl World {
     /// from those of the step's own force evaluation by the damping change over the
     /// velocity update (about 1e-6 of the force in the quasi-static cube).
     pub fn contact_reports(&self) -> Vec<ContactReport> {
-        let mat = self.materials;
         let p = &self.particles;
         let mut out = Vec::new();
         for (k, &(i, j)) in self.neighbors.pairs.iter().enumerate() {
             let (i, j) = (i as usize, j as usize);
-            let d = p.position_m[j] - p.position_m[i];
-            let dist = d.norm();
-            let (ri, rj) = (p.radius_m[i], p.radius_m[j]);
-            let overlap = ri + rj - dist;
-            if overlap <= 0.0 || dist == 0.0 {
+            let Some(c) = self.particle_contact(i, j) else {
                 continue;
-            }
-            let n = d / dist;
-            let v_rel = (p.velocity_m_s[j] + p.angular_velocity_rad_s[j].cross(&(-n * rj)))
-                - (p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(n * ri)));
-            let w_rel = p.angular_velocity_rad_s[j] - p.angular_velocity_rad_s[i];
-            let pair = ContactPair {
-                e_star_pa: mat.pp_e_star_pa,
-                g_star_pa: mat.pp_g_star_pa,
-                r_star_m: harmonic(ri, rj),
-                m_star_kg: self.effective_mass(i, j),
-                beta: mat.pp_beta,
-                friction: self.params.particle_friction,
-                rolling_friction: self.params.rolling_friction,
             };
+            let (n, ri, overlap) = (c.normal, c.radius_i_m, c.overlap_m);
             let mut history = self.neighbors.history_m[k];
-            let f = pair.evaluate(overlap, &n, &v_rel, &w_rel, &mut history, 0.0);
+            let f = c
+                .pair
+                .evaluate(overlap, &n, &c.v_rel_m_s, &c.w_rel_rad_s, &mut history, 0.0);
             out.push(ContactReport {
                 i: i.min(j),
                 partner: ContactPartner::Particle(i.max(j)),
@@ -1050,15 +1079,7 @@ impl World {
         for i in 0..p.len() {
             let r = p.radius_m[i];
             let z = p.position_m[i].z;
-            let pair = ContactPair {
-                e_star_pa: mat.pl_e_star_pa,
-                g_star_pa: mat.pl_g_star_pa,
-                r_star_m: r,
-                m_star_kg: p.mass_kg[i],
-                beta: mat.pl_beta,
-                friction: self.params.platen_friction,
-                rolling_friction: self.params.rolling_friction,
-            };
+            let pair = self.platen_contact_pair(i);
             // As `platen_forces`: bottom normal +z, top normal -z, the top platen moving.
             for (overlap, n, v_platen, history, partner, plane_z) in [
                 (
