@@ -207,6 +207,56 @@ pub fn line_chart(
     root.present().map_err(|e| err(path, e))
 }
 
+/// One line of a [`styled_chart`]: name, colour index (into the Tableau 10 palette), dashed
+/// or solid, points.
+pub type StyledSeries<'a> = (&'a str, usize, bool, Vec<(f64, f64)>);
+
+/// A line chart whose series choose their colour and dash: e.g. one colour per case, solid
+/// and dashed for two variants of it.
+pub fn styled_chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[StyledSeries],
+) -> Result<(), PlotError> {
+    write_csv(
+        path,
+        &format!("series,{},{}", field(x_label), field(y_label)),
+        series.iter().flat_map(|(name, _, _, points)| {
+            points
+                .iter()
+                .map(move |(x, y)| format!("{},{x:e},{y:e}", field(name)))
+        }),
+    )?;
+    let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let (x0, x1, y0, y1) = bounds(series.iter().flat_map(|(_, _, _, p)| p.iter().copied()));
+    let mut chart = axes(path, &root, Some(title), x0..x1, y0..y1, x_label, y_label)?;
+    for (name, k, dashed, points) in series {
+        let color = colour(*k);
+        let style = color.stroke_width(2);
+        let drawn = if *dashed {
+            chart.draw_series(DashedLineSeries::new(points.iter().copied(), 8, 5, style))
+        } else {
+            chart.draw_series(LineSeries::new(points.iter().copied(), style))
+        };
+        let dashed = *dashed;
+        drawn
+            .map_err(|e| err(path, e))?
+            .label(*name)
+            .legend(move |(x, y)| {
+                if dashed {
+                    PathElement::new(vec![(x, y), (x + 9, y)], style)
+                } else {
+                    PathElement::new(vec![(x, y), (x + 24, y)], style)
+                }
+            });
+    }
+    legend(path, &mut chart)?;
+    root.present().map_err(|e| err(path, e))
+}
+
 /// Box plots (min, quartiles, max) at several x values for several groups, drawn side by
 /// side with a small x offset per group.
 pub fn range_chart(
@@ -216,11 +266,48 @@ pub fn range_chart(
     y_label: &str,
     groups: &[(&str, Vec<(f64, Range)>)],
 ) -> Result<(), PlotError> {
-    let (x0, x1, _, y1) = bounds(
-        groups
-            .iter()
-            .flat_map(|(_, r)| r.iter().map(|(x, r)| (*x, r.max))),
-    );
+    write_range_csv(path, x_label, groups)?;
+    let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    range_panel(path, &root, Some(title), x_label, y_label, groups, 0)?;
+    root.present().map_err(|e| err(path, e))
+}
+
+/// Box plots as [`range_chart`], one panel per group stacked vertically, each with its own
+/// y axis (groups whose values differ by orders of magnitude stay readable).
+pub fn range_panels(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    groups: &[(&str, Vec<(f64, Range)>)],
+) -> Result<(), PlotError> {
+    write_range_csv(path, x_label, groups)?;
+    let rows = groups.len().max(1);
+    let root = SVGBackend::new(path, (860, 360 * rows as u32 + 40)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| err(path, e))?;
+    for (k, (area, group)) in root.split_evenly((rows, 1)).iter().zip(groups).enumerate() {
+        range_panel(
+            path,
+            area,
+            None,
+            x_label,
+            y_label,
+            std::slice::from_ref(group),
+            k,
+        )?;
+    }
+    root.present().map_err(|e| err(path, e))
+}
+
+fn write_range_csv(
+    path: &Path,
+    x_label: &str,
+    groups: &[(&str, Vec<(f64, Range)>)],
+) -> Result<(), PlotError> {
     write_csv(
         path,
         &format!("series,{},min,q1,median,q3,max", field(x_label)),
@@ -237,15 +324,30 @@ pub fn range_chart(
                 )
             })
         }),
-    )?;
+    )
+}
+
+/// Box plots of `groups` on one axes in `area`; the first group takes colour `first_colour`.
+fn range_panel(
+    path: &Path,
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    caption: Option<&str>,
+    x_label: &str,
+    y_label: &str,
+    groups: &[(&str, Vec<(f64, Range)>)],
+    first_colour: usize,
+) -> Result<(), PlotError> {
+    let (x0, x1, _, y1) = bounds(
+        groups
+            .iter()
+            .flat_map(|(_, r)| r.iter().map(|(x, r)| (*x, r.max))),
+    );
     let width = (x1 - x0).max(1e-12);
     let (x0, x1) = (x0 - 0.08 * width, x1 + 0.08 * width);
-    let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(path, e))?;
-    let mut chart = axes(path, &root, Some(title), x0..x1, 0.0..y1, x_label, y_label)?;
+    let mut chart = axes(path, area, caption, x0..x1, 0.0..y1, x_label, y_label)?;
     let half = 0.012 * width;
     for (k, (name, ranges)) in groups.iter().enumerate() {
-        let color = colour(k);
+        let color = colour(k + first_colour);
         let offset = (k as f64 - 0.5 * (groups.len() - 1) as f64) * 3.0 * half;
         let boxes = ranges.iter().flat_map(move |&(x, r)| {
             let c = x + offset;
@@ -276,8 +378,7 @@ pub fn range_chart(
                 Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.stroke_width(2))
             });
     }
-    legend(path, &mut chart)?;
-    root.present().map_err(|e| err(path, e))
+    legend(path, &mut chart)
 }
 
 /// Two stacked line charts sharing the x axis (e.g. force above, bond counts below).

@@ -316,6 +316,10 @@ pub enum StudyError {
     /// A figure could not be drawn.
     #[error(transparent)]
     Plot(#[from] crate::plot::PlotError),
+    /// A structure was given to a part that runs fixed structures (calibration doublets,
+    /// the sphere ensemble, the sensitivity set).
+    #[error("the {0:?} part does not take --structure: it runs its own structures (only compression, rate and breakage do)")]
+    StructureNotTaken(Part),
     /// A file could not be written.
     #[error("cannot write {path}: {message}")]
     Io {
@@ -359,7 +363,59 @@ pub fn run_part(
     out_dir: &Path,
     progress: &mut dyn FnMut(&str),
 ) -> Result<String, StudyError> {
+    run_part_on(part, params, None, out_dir, progress)
+}
+
+/// Whether `part` can run a user's structure instead of its built-in ones (compression,
+/// rate, breakage).
+pub fn takes_structure(part: Part) -> bool {
+    matches!(part, Part::Compression | Part::Rate | Part::Breakage)
+}
+
+/// A structure's name for legends and titles: a file's stem (`my_agglomerate` for
+/// `/some/dir/my_agglomerate.csv`), a built-in name with spaces (`cubic tetrahedral`).
+fn label(structure: &str) -> String {
+    let path = Path::new(structure);
+    let name = if path.extension().is_some() || structure.contains('/') {
+        path.file_stem()
+            .map_or(structure.into(), |s| s.to_string_lossy())
+    } else {
+        structure.into()
+    };
+    name.replace('_', " ")
+}
+
+/// Secant stiffness F/u (N/m) of each sample with u > 0, against u in mm.
+fn secant_series<'a>(name: &'a str, run: &CompressionRun) -> crate::plot::Series<'a> {
+    (
+        name,
+        run.samples
+            .iter()
+            .filter(|o| o.applied_displacement_m > 0.0)
+            .map(|o| {
+                (
+                    mm(o.applied_displacement_m),
+                    o.reaction_force_n / o.applied_displacement_m,
+                )
+            })
+            .collect(),
+    )
+}
+
+/// [`run_part`] with an optional user structure: compression, rate and breakage run it
+/// instead of their built-in structures; the other parts refuse it
+/// ([`StudyError::StructureNotTaken`]).
+pub fn run_part_on(
+    part: Part,
+    params: &Params,
+    structure: Option<&StructureKind>,
+    out_dir: &Path,
+    progress: &mut dyn FnMut(&str),
+) -> Result<String, StudyError> {
     use std::fmt::Write as _;
+    if structure.is_some() && !takes_structure(part) {
+        return Err(StudyError::StructureNotTaken(part));
+    }
     std::fs::create_dir_all(out_dir).map_err(|e| StudyError::Io {
         path: out_dir.display().to_string(),
         message: e.to_string(),
@@ -375,49 +431,63 @@ pub fn run_part(
             md = run_sensitivity(params, out_dir, progress)?;
         }
         Part::Compression => {
-            let cubic = compress(
-                params,
-                &StructureKind::CubicTetrahedral,
-                2e-3,
-                0.01e-3,
-                Stop::Displacement(1e-3),
-                &checkpoints,
-            )?;
-            progress("compression: cubic_tetrahedral done");
-            let sphere = compress(
-                params,
-                &StructureKind::SphericalRandom,
-                2e-3,
-                0.01e-3,
-                Stop::Displacement(1e-3),
-                &checkpoints,
-            )?;
-            progress("compression: spherical_random done");
-            crate::plot::line_chart(
+            let kinds: Vec<StructureKind> = match structure {
+                Some(kind) => vec![kind.clone()],
+                None => vec![
+                    StructureKind::CubicTetrahedral,
+                    StructureKind::SphericalRandom,
+                ],
+            };
+            let mut runs = Vec::new();
+            for kind in &kinds {
+                let run = compress(
+                    params,
+                    kind,
+                    2e-3,
+                    0.01e-3,
+                    Stop::Displacement(1e-3),
+                    &checkpoints,
+                )?;
+                progress(&format!("compression: {} done", run.structure));
+                runs.push(run);
+            }
+            let names: Vec<String> = runs.iter().map(|r| label(&r.structure)).collect();
+            let forces: Vec<_> = runs
+                .iter()
+                .zip(&names)
+                .map(|(r, n)| series(n, r, |o| o.reaction_force_n))
+                .collect();
+            let secants: Vec<_> = runs
+                .iter()
+                .zip(&names)
+                .map(|(r, n)| secant_series(n, r))
+                .collect();
+            crate::plot::stacked_chart(
                 &out_dir.join("force_displacement.svg"),
                 "Force-displacement at 2 mm/s",
                 "platen displacement (mm)",
-                "reaction force (N)",
-                &[
-                    series("cubic tetrahedral", &cubic, |o| o.reaction_force_n),
-                    series("spherical random", &sphere, |o| o.reaction_force_n),
-                ],
+                ("reaction force (N)", &forces),
+                ("secant stiffness F/u (N/m)", &secants),
             )?;
-            let ranges = |run: &CompressionRun| {
-                run.strain_ranges
-                    .iter()
-                    .map(|(u, r)| (mm(*u), *r))
-                    .collect::<Vec<_>>()
-            };
-            crate::plot::range_chart(
+            let ranges: Vec<(&str, Vec<(f64, Range)>)> = runs
+                .iter()
+                .zip(&names)
+                .map(|(run, n)| {
+                    (
+                        n.as_str(),
+                        run.strain_ranges
+                            .iter()
+                            .map(|(u, r)| (mm(*u), *r))
+                            .collect::<Vec<_>>(),
+                    )
+                })
+                .collect();
+            crate::plot::range_panels(
                 &out_dir.join("bond_strain_range.svg"),
-                "Bond strain over all bonds (min, quartiles, max)",
+                "Bond strain over all bonds (min, quartiles, max), one panel per structure",
                 "platen displacement (mm)",
                 "bond strain |L - L_now| / L (1)",
-                &[
-                    ("cubic tetrahedral", ranges(&cubic)),
-                    ("spherical random", ranges(&sphere)),
-                ],
+                &ranges,
             )?;
             let mpa = |run: &CompressionRun, f: fn(&Observables) -> f64| -> Vec<(f64, f64)> {
                 run.samples
@@ -425,41 +495,29 @@ pub fn run_part(
                     .map(|o| (mm(o.applied_displacement_m), f(o) / 1e6))
                     .collect()
             };
+            let labels: Vec<[String; 3]> = names
+                .iter()
+                .map(|n| ["compressive", "tensile", "shear"].map(|c| format!("{n}: {c}")))
+                .collect();
+            let mut totals = Vec::new();
+            for (run, l) in runs.iter().zip(&labels) {
+                totals.push((
+                    l[0].as_str(),
+                    mpa(run, |o| o.total_compressive_bond_stress_pa),
+                ));
+                totals.push((l[1].as_str(), mpa(run, |o| o.total_tensile_bond_stress_pa)));
+                totals.push((l[2].as_str(), mpa(run, |o| o.total_shear_bond_stress_pa)));
+            }
             crate::plot::line_chart(
                 &out_dir.join("bond_stress_totals.svg"),
                 "Total bond stress components (sum over intact bonds)",
                 "platen displacement (mm)",
                 "total stress (MPa)",
-                &[
-                    (
-                        "cubic: compressive",
-                        mpa(&cubic, |o| o.total_compressive_bond_stress_pa),
-                    ),
-                    (
-                        "cubic: tensile",
-                        mpa(&cubic, |o| o.total_tensile_bond_stress_pa),
-                    ),
-                    (
-                        "cubic: shear",
-                        mpa(&cubic, |o| o.total_shear_bond_stress_pa),
-                    ),
-                    (
-                        "spherical: compressive",
-                        mpa(&sphere, |o| o.total_compressive_bond_stress_pa),
-                    ),
-                    (
-                        "spherical: tensile",
-                        mpa(&sphere, |o| o.total_tensile_bond_stress_pa),
-                    ),
-                    (
-                        "spherical: shear",
-                        mpa(&sphere, |o| o.total_shear_bond_stress_pa),
-                    ),
-                ],
+                &totals,
             )?;
             let _ = writeln!(md, "| structure | particles | bonds | F(0.5 mm) (N) | F(1 mm) (N) | secant F/u within 5 % of F/u at 0.1 mm up to (mm) | max bond strain at 1 mm | median bond strain at 1 mm | peak bond stress at 1 mm (MPa) | max gap strain at 1 mm | first gap strain above 0.2 at (mm) | max quadratic-mean stress at 1 mm (MPa) |");
             let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
-            for run in [&cubic, &sphere] {
+            for run in &runs {
                 let last = run.samples.last().copied().unwrap_or_default();
                 let median = run.strain_ranges.last().map_or(f64::NAN, |(_, r)| r.median);
                 let _ = writeln!(
@@ -487,11 +545,14 @@ pub fn run_part(
             }
         }
         Part::Rate => {
+            let kind = structure
+                .cloned()
+                .unwrap_or(StructureKind::CubicTetrahedral);
             let mut runs = Vec::new();
             for speed in [0.2e-3, 2e-3, 20e-3] {
                 runs.push(compress(
                     params,
-                    &StructureKind::CubicTetrahedral,
+                    &kind,
                     speed,
                     0.01e-3,
                     Stop::Displacement(1e-3),
@@ -505,12 +566,33 @@ pub fn run_part(
                 .zip(names)
                 .map(|(r, n)| series(n, r, |o| o.reaction_force_n))
                 .collect();
-            crate::plot::line_chart(
+            // F(u) at each rate minus F(u) at 2 mm/s, sample by sample (all runs sample the
+            // same displacements: every 0.01 mm to 1 mm).
+            let diff: Vec<_> = runs
+                .iter()
+                .zip(names)
+                .map(|(r, n)| {
+                    (
+                        n,
+                        r.samples
+                            .iter()
+                            .zip(&runs[1].samples)
+                            .map(|(o, o_ref)| {
+                                (
+                                    mm(o.applied_displacement_m),
+                                    o.reaction_force_n - o_ref.reaction_force_n,
+                                )
+                            })
+                            .collect(),
+                    )
+                })
+                .collect();
+            crate::plot::stacked_chart(
                 &out_dir.join("rate_sensitivity.svg"),
-                "Cubic agglomerate: loading-rate sensitivity",
+                &format!("{}: loading-rate sensitivity", label(&runs[1].structure)),
                 "platen displacement (mm)",
-                "reaction force (N)",
-                &s,
+                ("reaction force (N)", &s),
+                ("F(u) - F(u) at 2 mm/s (N)", &diff),
             )?;
             let _ = writeln!(
                 md,
@@ -531,7 +613,7 @@ pub fn run_part(
         Part::Calibration => {
             let cases = calibration_study(params, 0.1e-3)?;
             progress("calibration: doublets done");
-            let mut s = Vec::new();
+            let mut s: Vec<crate::plot::StyledSeries> = Vec::new();
             let names: Vec<String> = cases
                 .iter()
                 .flat_map(|c| {
@@ -549,10 +631,11 @@ pub fn run_part(
                         .map(|(u, f)| (mm(*u), *f))
                         .collect::<Vec<_>>()
                 };
-                s.push((names[2 * k].as_str(), pts(&c.held)));
-                s.push((names[2 * k + 1].as_str(), pts(&c.resting)));
+                // One colour per gap; solid: ends held, dashed: resting.
+                s.push((names[2 * k].as_str(), k, false, pts(&c.held)));
+                s.push((names[2 * k + 1].as_str(), k, true, pts(&c.resting)));
             }
-            crate::plot::line_chart(
+            crate::plot::styled_chart(
                 &out_dir.join("calibration.svg"),
                 "Calibration doublets: ends held vs resting on Hertz contacts",
                 "platen displacement (mm)",
@@ -576,9 +659,12 @@ pub fn run_part(
             }
         }
         Part::Breakage => {
+            let kind = structure
+                .cloned()
+                .unwrap_or(StructureKind::CubicTetrahedral);
             let run = compress(
                 params,
-                &StructureKind::CubicTetrahedral,
+                &kind,
                 2e-3,
                 0.01e-3,
                 Stop::ForceDrop {
@@ -597,7 +683,7 @@ pub fn run_part(
             };
             crate::plot::stacked_chart(
                 &out_dir.join("breakage.svg"),
-                "Cubic agglomerate compressed to failure (2 mm/s)",
+                &format!("{} compressed to failure (2 mm/s)", label(&run.structure)),
                 "platen displacement (mm)",
                 (
                     "reaction force (N)",

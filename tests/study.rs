@@ -183,3 +183,73 @@ fn contact_layers_spread_more_on_frictionless_platens() {
     assert!(slippery.contact_layer_spread_m > 1.5 * sticky.contact_layer_spread_m);
     assert!(slippery.force_end_n < sticky.force_end_n);
 }
+
+/// `--structure FILE` reaches the study: the compression part runs a 2-particle doublet file
+/// written here (radius 2 mm from the parameters, centres 4.25 mm apart: a 0.25 mm gap, one
+/// bond by the contact-radius rule) instead of the two built-in agglomerates, and a part
+/// that runs fixed structures refuses it. Catches a `--structure` that is parsed but
+/// dropped (the built-ins, 91 and 120 particles, would run instead).
+#[test]
+fn compression_part_runs_a_structure_file() {
+    use agglomerate_fmu::study::{run_part_on, StudyError};
+    let dir = std::env::temp_dir().join(format!("agg-study-file-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("my_doublet.csv");
+    std::fs::write(&file, "x,y,z\n0,0,-2.125e-3\n0,0,2.125e-3\n").unwrap();
+    let kind = StructureKind::File(file.clone());
+    let out = dir.join("figures");
+    let md = run_part_on(
+        Part::Compression,
+        &Params::default(),
+        Some(&kind),
+        &out,
+        &mut |_| {},
+    )
+    .unwrap();
+    println!("{md}");
+    // One table row (header, rule, one structure), with 2 particles and 1 bond.
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(rows.len(), 3, "{md}");
+    let cells: Vec<&str> = rows[2].split('|').map(str::trim).collect();
+    assert_eq!((cells[2], cells[3]), ("2", "1"), "{md}");
+    // Both panels of force_displacement.csv hold only this structure: 100 samples
+    // (1 mm every 0.01 mm) of force, 100 of secant stiffness.
+    let csv = std::fs::read_to_string(out.join("force_displacement.csv")).unwrap();
+    let data: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(data.len(), 2 * 100);
+    let series: std::collections::BTreeSet<&str> =
+        data.iter().map(|r| r.split(',').nth(1).unwrap()).collect();
+    assert_eq!(series.len(), 1, "{series:?}");
+    // The secant panel is F/u of the force panel, sample by sample (u in mm in the file).
+    let panel = |name: &str| -> Vec<(f64, f64)> {
+        data.iter()
+            .filter(|r| r.starts_with(name))
+            .map(|r| {
+                let f: Vec<&str> = r.rsplitn(3, ',').collect();
+                (f[1].parse().unwrap(), f[0].parse().unwrap())
+            })
+            .collect()
+    };
+    let force = panel("reaction force (N)");
+    let secant = panel("secant stiffness F/u (N/m)");
+    assert_eq!(force.len(), 100);
+    for ((u, f), (u2, k)) in force.iter().zip(&secant) {
+        assert_eq!(u, u2);
+        // Relative 1e-12: both numbers are printed with full precision ({:e}).
+        assert!(
+            (k - f / (u * 1e-3)).abs() <= 1e-12 * k.abs().max(1e-300),
+            "{u} {f} {k}"
+        );
+    }
+    assert!(matches!(
+        run_part_on(
+            Part::Calibration,
+            &Params::default(),
+            Some(&kind),
+            &out,
+            &mut |_| {}
+        ),
+        Err(StudyError::StructureNotTaken(Part::Calibration))
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -66,7 +66,8 @@ fn main() -> ExitCode {
             out,
             seeds,
             sets,
-        }) => return study::run(&parts, &out, seeds, &sets),
+            structure,
+        }) => return study::run(&parts, &out, seeds, &sets, structure.as_deref()),
         Err(e) => {
             eprintln!(
                 "{}",

@@ -24,7 +24,7 @@ Options:
   --verbose                  also print the FMU's informational log messages
   -h, --help                 print this help
 
-Usage: harness study [PART...] [--out DIR] [--seeds A-B] [--set NAME=VALUE]...
+Usage: harness study [PART...] [--out DIR] [--seeds A-B] [--set NAME=VALUE]... [--structure FILE]
 
 Runs parts of the reproduction study of the published 3D-printed agglomerate work and writes
 SVG figures and summary.md into DIR [default: docs/figures]. PART is compression
@@ -33,7 +33,8 @@ SVG figures and summary.md into DIR [default: docs/figures]. PART is compression
 ensemble (spherical_random over seeds 1-50, or A-B with --seeds A-B), sensitivity
 (friction, restitution, time step; cube and spheres 1-3) or all [default]. --set changes a
 Real parameter (or seed) of the model by its FMU name for every part, e.g.
---set platen_friction=0.1. The study runs the model library directly: it needs per-bond data and
+--set platen_friction=0.1. --structure (a structure file, or a built-in name) replaces the
+built-in structures of compression, rate and breakage; the other parts refuse it. The study runs the model library directly: it needs per-bond data and
 doublets with their ends held by the platens, which are not part of the FMU interface.
 ";
 
@@ -96,6 +97,8 @@ pub enum Command {
         seeds: Option<(u64, u64)>,
         /// Parameter overrides (`--set NAME=VALUE`), in order.
         sets: Vec<(String, String)>,
+        /// A user's structure (`--structure FILE`) for the parts that take one.
+        structure: Option<String>,
     },
 }
 
@@ -108,6 +111,7 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
     let mut out = PathBuf::from(STUDY_OUT);
     let mut seeds = None;
     let mut sets = Vec::new();
+    let mut structure = None;
     while let Some(arg) = args.next() {
         match arg.as_str() {
             "all" => parts.extend(Part::ALL),
@@ -127,6 +131,9 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
                     .ok_or_else(|| format!("--seeds `{v}`: expected A-B with integers A <= B"))?;
                 seeds = Some(range);
             }
+            "--structure" => {
+                structure = Some(args.next().ok_or("--structure needs a value (FILE)")?)
+            }
             "--out" => out = PathBuf::from(args.next().ok_or("--out needs a value (DIR)")?),
             "-h" | "--help" => return Ok(Command::Help),
             name => parts.push(Part::parse(name).ok_or_else(|| {
@@ -142,6 +149,7 @@ fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, Strin
         out,
         seeds,
         sets,
+        structure,
     })
 }
 
@@ -253,7 +261,8 @@ mod tests {
                 parts: Part::ALL.to_vec(),
                 out: PathBuf::from(STUDY_OUT),
                 seeds: None,
-                sets: vec![]
+                sets: vec![],
+                structure: None
             }
         );
         assert_eq!(
@@ -262,7 +271,8 @@ mod tests {
                 parts: vec![Part::Rate, Part::Breakage],
                 out: PathBuf::from("/tmp/x"),
                 seeds: None,
-                sets: vec![]
+                sets: vec![],
+                structure: None
             }
         );
         assert_eq!(
@@ -279,7 +289,18 @@ mod tests {
                 parts: vec![Part::Ensemble],
                 out: PathBuf::from(STUDY_OUT),
                 seeds: Some((3, 7)),
-                sets: vec![("platen_friction".into(), "0.1".into())]
+                sets: vec![("platen_friction".into(), "0.1".into())],
+                structure: None
+            }
+        );
+        assert_eq!(
+            parse_args(&["study", "rate", "--structure", "my/agg.csv"]).unwrap(),
+            Command::Study {
+                parts: vec![Part::Rate],
+                out: PathBuf::from(STUDY_OUT),
+                seeds: None,
+                sets: vec![],
+                structure: Some("my/agg.csv".into())
             }
         );
         assert!(parse_args(&["study", "--seeds", "7-3"])

@@ -6,7 +6,8 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use agglomerate_fmu::model::Params;
-use agglomerate_fmu::study::{run_ensemble, run_part, Part};
+use agglomerate_fmu::structure::StructureKind;
+use agglomerate_fmu::study::{run_ensemble, run_part_on, takes_structure, Part};
 
 /// The published parameters with the `--set NAME=VALUE` overrides applied (FMU names of the
 /// Real parameters, and `seed`).
@@ -40,12 +41,15 @@ pub fn study_params(sets: &[(String, String)]) -> Result<Params, String> {
 }
 
 /// Runs `parts` with the published parameters (changed by `sets`) into `out`; writes
-/// `out/summary.md`. `seeds` (A, B) replaces the ensemble's default seeds by A..=B.
+/// `out/summary.md`. `seeds` (A, B) replaces the ensemble's default seeds by A..=B;
+/// `structure` (a file path or a built-in name) replaces the built-in structures of the parts
+/// that take one ([`takes_structure`]); any other part given with it is refused before a run.
 pub fn run(
     parts: &[Part],
     out: &Path,
     seeds: Option<(u64, u64)>,
     sets: &[(String, String)],
+    structure: Option<&str>,
 ) -> ExitCode {
     let params = match study_params(sets) {
         Ok(p) => p,
@@ -54,11 +58,30 @@ pub fn run(
             return ExitCode::FAILURE;
         }
     };
+    let kind = match structure.map(|s| StructureKind::parse(s, None)).transpose() {
+        Ok(k) => k,
+        Err(e) => {
+            eprintln!("harness study: --structure: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    if kind.is_some() {
+        if let Some(part) = parts.iter().find(|p| !takes_structure(**p)) {
+            eprintln!(
+                "harness study: the {part:?} part does not take --structure (only compression, \
+                 rate and breakage do)"
+            );
+            return ExitCode::FAILURE;
+        }
+    }
     let mut summary = String::from(
         "# Study summary\n\nWritten by `harness study`; published parameters (SPEC.md section 1).\n",
     );
     for (name, value) in sets {
         summary.push_str(&format!("Changed: {name} = {value}.\n"));
+    }
+    if let Some(s) = structure {
+        summary.push_str(&format!("Structure: {s}.\n"));
     }
     for &part in parts {
         let start = Instant::now();
@@ -68,7 +91,7 @@ pub fn run(
             (Part::Ensemble, Some((a, b))) => {
                 run_ensemble(&params, &(a..=b).collect::<Vec<_>>(), out, &mut progress)
             }
-            _ => run_part(part, &params, out, &mut progress),
+            _ => run_part_on(part, &params, kind.as_ref(), out, &mut progress),
         };
         match result {
             Ok(md) => {
