@@ -185,7 +185,38 @@ fn line_panel(
                 PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
             });
     }
-    legend(path, &mut chart)
+    let corner = emptiest_corner(
+        series.iter().flat_map(|(_, p)| p.iter().copied()),
+        (x0, x1, y0, y1),
+    );
+    legend_at(path, &mut chart, corner)
+}
+
+/// The corner of the axes (upper left preferred, then upper right, lower left, lower right)
+/// whose box of a quarter of the width and a third of the height holds the fewest points:
+/// where the legend hides the least of the curves.
+fn emptiest_corner(
+    points: impl Iterator<Item = (f64, f64)>,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+) -> SeriesLabelPosition {
+    let (wx, wy) = ((x1 - x0) / 4.0, (y1 - y0) / 3.0);
+    let mut counts = [0usize; 4];
+    for (x, y) in points {
+        let (left, right) = (x <= x0 + wx, x >= x1 - wx);
+        let (top, bottom) = (y >= y1 - wy, y <= y0 + wy);
+        for (k, inside) in [left && top, right && top, left && bottom, right && bottom]
+            .into_iter()
+            .enumerate()
+        {
+            counts[k] += inside as usize;
+        }
+    }
+    match (0..4).min_by_key(|&k| counts[k]) {
+        Some(1) => SeriesLabelPosition::UpperRight,
+        Some(2) => SeriesLabelPosition::LowerLeft,
+        Some(3) => SeriesLabelPosition::LowerRight,
+        _ => SeriesLabelPosition::UpperLeft,
+    }
 }
 
 /// A line chart of several series with a legend.
