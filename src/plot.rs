@@ -532,3 +532,32 @@ pub fn scatter_grid(
     }
     root.present().map_err(|e| err(path, e))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rising line from (0, 0) to (1, 1) fills the lower-left and upper-right corners; the
+    /// legend goes upper left. A line along the top goes to the lower left. Hand cases.
+    #[test]
+    fn legend_goes_where_the_points_are_not() {
+        let rising = (0..=100).map(|k| (k as f64 / 100.0, k as f64 / 100.0));
+        assert!(matches!(
+            emptiest_corner(rising, (0.0, 1.0, 0.0, 1.0)),
+            SeriesLabelPosition::UpperLeft
+        ));
+        let top = (0..=100).map(|k| (k as f64 / 100.0, 1.0));
+        assert!(matches!(
+            emptiest_corner(top, (0.0, 1.0, 0.0, 1.0)),
+            SeriesLabelPosition::LowerLeft
+        ));
+        // A flat line at the top plus a point in the lower left: lower right.
+        let top_and_corner = (0..=100)
+            .map(|k| (k as f64 / 100.0, 1.0))
+            .chain([(0.1, 0.1)]);
+        assert!(matches!(
+            emptiest_corner(top_and_corner, (0.0, 1.0, 0.0, 1.0)),
+            SeriesLabelPosition::LowerRight
+        ));
+    }
+}

@@ -77,6 +77,20 @@ fn calibration_part_writes_its_figure_and_table() {
             .count()
             >= 6
     );
+    // One colour per gap: the curves (2 px wide polylines, the axes and grid are thinner)
+    // use three stroke colours for six curves, and the resting ones are dashed, i.e. drawn
+    // as many short pieces: more 2 px polylines than the 6 curves and 6 legend marks.
+    // Catches a colour per curve (six colours) and solid resting curves (12 polylines).
+    let curves: Vec<_> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("polyline") && n.attribute("stroke-width") == Some("2"))
+        .collect();
+    let colours: std::collections::BTreeSet<&str> = curves
+        .iter()
+        .filter_map(|n| n.attribute("stroke"))
+        .collect();
+    assert_eq!(colours.len(), 3, "{colours:?}");
+    assert!(curves.len() > 12, "{} curve pieces", curves.len());
     // The figure's data beside it: one row per plotted point, the labels as header; 6
     // curves (3 gaps, held and resting) of 20 samples each (`calibration_study` asks
     // `simulate_doublet` for 20); names with a comma are quoted.
@@ -241,6 +255,44 @@ fn compression_part_runs_a_structure_file() {
             "{u} {f} {k}"
         );
     }
+    // The rate part on the same file: the lower panel is F(u) at each speed minus F(u) at
+    // 2 mm/s, sample by sample, so it is exactly 0 for 2 mm/s and the difference of the
+    // upper panel's rows for the others. Catches a wrong reference run or sign.
+    run_part_on(
+        Part::Rate,
+        &Params::default(),
+        Some(&kind),
+        &out,
+        &mut |_| {},
+    )
+    .unwrap();
+    let csv = std::fs::read_to_string(out.join("rate_sensitivity.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|r| r.split(',').collect())
+        .collect();
+    let values = |panel: &str, speed: &str| -> Vec<f64> {
+        rows.iter()
+            .filter(|r| r[0] == panel && r[1] == speed)
+            .map(|r| r[3].parse().unwrap())
+            .collect()
+    };
+    let f_ref = values("reaction force (N)", "2 mm/s");
+    assert_eq!(f_ref.len(), 100);
+    for speed in ["0.2 mm/s", "2 mm/s", "20 mm/s"] {
+        let f = values("reaction force (N)", speed);
+        let d = values("F(u) - F(u) at 2 mm/s (N)", speed);
+        assert_eq!(d.len(), 100, "{speed}");
+        for k in 0..100 {
+            // Exact: the file holds each number with full precision ({:e}), and the
+            // subtraction is the one the study does.
+            assert_eq!(d[k], f[k] - f_ref[k], "{speed}, sample {k}");
+        }
+    }
+    assert!(values("F(u) - F(u) at 2 mm/s (N)", "20 mm/s")
+        .iter()
+        .any(|d| *d != 0.0));
     assert!(matches!(
         run_part_on(
             Part::Calibration,
