@@ -127,6 +127,29 @@ mod tests {
         study_params(&v)
     }
 
+    /// `--structure` with a part that refuses it stops before any part runs: the
+    /// compression part listed first (which takes the file) writes no figure. Catches a
+    /// check made part by part, which would run compression and fail only at calibration.
+    #[test]
+    fn structure_refused_before_any_part_runs() {
+        let dir = std::env::temp_dir().join(format!("agg-harness-study-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("doublet.csv");
+        std::fs::write(&file, "0,0,-2.125e-3\n0,0,2.125e-3\n").unwrap();
+        let out = dir.join("out");
+        let code = run(
+            &[Part::Compression, Part::Calibration],
+            &out,
+            None,
+            &[],
+            Some(file.to_str().unwrap()),
+        );
+        assert_eq!(code, ExitCode::FAILURE);
+        assert!(!out.join("force_displacement.svg").exists());
+        assert!(!out.join("summary.md").exists());
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
     /// The FMU names reach the right fields; a name that is not a Real model parameter (an
     /// output, the structure string, a typo) and a malformed number are refused.
     #[test]
