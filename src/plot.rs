@@ -185,7 +185,38 @@ fn line_panel(
                 PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
             });
     }
-    legend(path, &mut chart)
+    let corner = emptiest_corner(
+        series.iter().flat_map(|(_, p)| p.iter().copied()),
+        (x0, x1, y0, y1),
+    );
+    legend_at(path, &mut chart, corner)
+}
+
+/// The corner of the axes (upper left preferred, then upper right, lower left, lower right)
+/// whose box of a quarter of the width and a third of the height holds the fewest points:
+/// where the legend hides the least of the curves.
+fn emptiest_corner(
+    points: impl Iterator<Item = (f64, f64)>,
+    (x0, x1, y0, y1): (f64, f64, f64, f64),
+) -> SeriesLabelPosition {
+    let (wx, wy) = ((x1 - x0) / 4.0, (y1 - y0) / 3.0);
+    let mut counts = [0usize; 4];
+    for (x, y) in points {
+        let (left, right) = (x <= x0 + wx, x >= x1 - wx);
+        let (top, bottom) = (y >= y1 - wy, y <= y0 + wy);
+        for (k, inside) in [left && top, right && top, left && bottom, right && bottom]
+            .into_iter()
+            .enumerate()
+        {
+            counts[k] += inside as usize;
+        }
+    }
+    match (0..4).min_by_key(|&k| counts[k]) {
+        Some(1) => SeriesLabelPosition::UpperRight,
+        Some(2) => SeriesLabelPosition::LowerLeft,
+        Some(3) => SeriesLabelPosition::LowerRight,
+        _ => SeriesLabelPosition::UpperLeft,
+    }
 }
 
 /// A line chart of several series with a legend.
@@ -207,6 +238,56 @@ pub fn line_chart(
     root.present().map_err(|e| err(path, e))
 }
 
+/// One line of a [`styled_chart`]: name, colour index (into the Tableau 10 palette), dashed
+/// or solid, points.
+pub type StyledSeries<'a> = (&'a str, usize, bool, Vec<(f64, f64)>);
+
+/// A line chart whose series choose their colour and dash: e.g. one colour per case, solid
+/// and dashed for two variants of it.
+pub fn styled_chart(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    series: &[StyledSeries],
+) -> Result<(), PlotError> {
+    write_csv(
+        path,
+        &format!("series,{},{}", field(x_label), field(y_label)),
+        series.iter().flat_map(|(name, _, _, points)| {
+            points
+                .iter()
+                .map(move |(x, y)| format!("{},{x:e},{y:e}", field(name)))
+        }),
+    )?;
+    let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let (x0, x1, y0, y1) = bounds(series.iter().flat_map(|(_, _, _, p)| p.iter().copied()));
+    let mut chart = axes(path, &root, Some(title), x0..x1, y0..y1, x_label, y_label)?;
+    for (name, k, dashed, points) in series {
+        let color = colour(*k);
+        let style = color.stroke_width(2);
+        let drawn = if *dashed {
+            chart.draw_series(DashedLineSeries::new(points.iter().copied(), 8, 5, style))
+        } else {
+            chart.draw_series(LineSeries::new(points.iter().copied(), style))
+        };
+        let dashed = *dashed;
+        drawn
+            .map_err(|e| err(path, e))?
+            .label(*name)
+            .legend(move |(x, y)| {
+                if dashed {
+                    PathElement::new(vec![(x, y), (x + 9, y)], style)
+                } else {
+                    PathElement::new(vec![(x, y), (x + 24, y)], style)
+                }
+            });
+    }
+    legend(path, &mut chart)?;
+    root.present().map_err(|e| err(path, e))
+}
+
 /// Box plots (min, quartiles, max) at several x values for several groups, drawn side by
 /// side with a small x offset per group.
 pub fn range_chart(
@@ -216,11 +297,48 @@ pub fn range_chart(
     y_label: &str,
     groups: &[(&str, Vec<(f64, Range)>)],
 ) -> Result<(), PlotError> {
-    let (x0, x1, _, y1) = bounds(
-        groups
-            .iter()
-            .flat_map(|(_, r)| r.iter().map(|(x, r)| (*x, r.max))),
-    );
+    write_range_csv(path, x_label, groups)?;
+    let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    range_panel(path, &root, Some(title), x_label, y_label, groups, 0)?;
+    root.present().map_err(|e| err(path, e))
+}
+
+/// Box plots as [`range_chart`], one panel per group stacked vertically, each with its own
+/// y axis (groups whose values differ by orders of magnitude stay readable).
+pub fn range_panels(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    groups: &[(&str, Vec<(f64, Range)>)],
+) -> Result<(), PlotError> {
+    write_range_csv(path, x_label, groups)?;
+    let rows = groups.len().max(1);
+    let root = SVGBackend::new(path, (860, 360 * rows as u32 + 40)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let root = root
+        .titled(title, ("sans-serif", 22))
+        .map_err(|e| err(path, e))?;
+    for (k, (area, group)) in root.split_evenly((rows, 1)).iter().zip(groups).enumerate() {
+        range_panel(
+            path,
+            area,
+            None,
+            x_label,
+            y_label,
+            std::slice::from_ref(group),
+            k,
+        )?;
+    }
+    root.present().map_err(|e| err(path, e))
+}
+
+fn write_range_csv(
+    path: &Path,
+    x_label: &str,
+    groups: &[(&str, Vec<(f64, Range)>)],
+) -> Result<(), PlotError> {
     write_csv(
         path,
         &format!("series,{},min,q1,median,q3,max", field(x_label)),
@@ -237,15 +355,30 @@ pub fn range_chart(
                 )
             })
         }),
-    )?;
+    )
+}
+
+/// Box plots of `groups` on one axes in `area`; the first group takes colour `first_colour`.
+fn range_panel(
+    path: &Path,
+    area: &DrawingArea<SVGBackend, plotters::coord::Shift>,
+    caption: Option<&str>,
+    x_label: &str,
+    y_label: &str,
+    groups: &[(&str, Vec<(f64, Range)>)],
+    first_colour: usize,
+) -> Result<(), PlotError> {
+    let (x0, x1, _, y1) = bounds(
+        groups
+            .iter()
+            .flat_map(|(_, r)| r.iter().map(|(x, r)| (*x, r.max))),
+    );
     let width = (x1 - x0).max(1e-12);
     let (x0, x1) = (x0 - 0.08 * width, x1 + 0.08 * width);
-    let root = SVGBackend::new(path, (860, 540)).into_drawing_area();
-    root.fill(&WHITE).map_err(|e| err(path, e))?;
-    let mut chart = axes(path, &root, Some(title), x0..x1, 0.0..y1, x_label, y_label)?;
+    let mut chart = axes(path, area, caption, x0..x1, 0.0..y1, x_label, y_label)?;
     let half = 0.012 * width;
     for (k, (name, ranges)) in groups.iter().enumerate() {
-        let color = colour(k);
+        let color = colour(k + first_colour);
         let offset = (k as f64 - 0.5 * (groups.len() - 1) as f64) * 3.0 * half;
         let boxes = ranges.iter().flat_map(move |&(x, r)| {
             let c = x + offset;
@@ -276,8 +409,7 @@ pub fn range_chart(
                 Rectangle::new([(x, y - 5), (x + 20, y + 5)], color.stroke_width(2))
             });
     }
-    legend(path, &mut chart)?;
-    root.present().map_err(|e| err(path, e))
+    legend(path, &mut chart)
 }
 
 /// Two stacked line charts sharing the x axis (e.g. force above, bond counts below).
@@ -399,4 +531,33 @@ pub fn scatter_grid(
         legend_at(path, &mut chart, SeriesLabelPosition::LowerRight)?;
     }
     root.present().map_err(|e| err(path, e))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A rising line from (0, 0) to (1, 1) fills the lower-left and upper-right corners; the
+    /// legend goes upper left. A line along the top goes to the lower left. Hand cases.
+    #[test]
+    fn legend_goes_where_the_points_are_not() {
+        let rising = (0..=100).map(|k| (k as f64 / 100.0, k as f64 / 100.0));
+        assert!(matches!(
+            emptiest_corner(rising, (0.0, 1.0, 0.0, 1.0)),
+            SeriesLabelPosition::UpperLeft
+        ));
+        let top = (0..=100).map(|k| (k as f64 / 100.0, 1.0));
+        assert!(matches!(
+            emptiest_corner(top, (0.0, 1.0, 0.0, 1.0)),
+            SeriesLabelPosition::LowerLeft
+        ));
+        // A flat line at the top plus a point in the lower left: lower right.
+        let top_and_corner = (0..=100)
+            .map(|k| (k as f64 / 100.0, 1.0))
+            .chain([(0.1, 0.1)]);
+        assert!(matches!(
+            emptiest_corner(top_and_corner, (0.0, 1.0, 0.0, 1.0)),
+            SeriesLabelPosition::LowerRight
+        ));
+    }
 }

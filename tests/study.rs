@@ -77,6 +77,20 @@ fn calibration_part_writes_its_figure_and_table() {
             .count()
             >= 6
     );
+    // One colour per gap: the curves (2 px wide polylines, the axes and grid are thinner)
+    // use three stroke colours for six curves, and the resting ones are dashed, i.e. drawn
+    // as many short pieces: more 2 px polylines than the 6 curves and 6 legend marks.
+    // Catches a colour per curve (six colours) and solid resting curves (12 polylines).
+    let curves: Vec<_> = doc
+        .descendants()
+        .filter(|n| n.has_tag_name("polyline") && n.attribute("stroke-width") == Some("2"))
+        .collect();
+    let colours: std::collections::BTreeSet<&str> = curves
+        .iter()
+        .filter_map(|n| n.attribute("stroke"))
+        .collect();
+    assert_eq!(colours.len(), 3, "{colours:?}");
+    assert!(curves.len() > 12, "{} curve pieces", curves.len());
     // The figure's data beside it: one row per plotted point, the labels as header; 6
     // curves (3 gaps, held and resting) of 20 samples each (`calibration_study` asks
     // `simulate_doublet` for 20); names with a comma are quoted.
@@ -182,4 +196,112 @@ fn contact_layers_spread_more_on_frictionless_platens() {
     assert_eq!(slippery.contact_particles, 22);
     assert!(slippery.contact_layer_spread_m > 1.5 * sticky.contact_layer_spread_m);
     assert!(slippery.force_end_n < sticky.force_end_n);
+}
+
+/// `--structure FILE` reaches the study: the compression part runs a 2-particle doublet file
+/// written here (radius 2 mm from the parameters, centres 4.25 mm apart: a 0.25 mm gap, one
+/// bond by the contact-radius rule) instead of the two built-in agglomerates, and a part
+/// that runs fixed structures refuses it. Catches a `--structure` that is parsed but
+/// dropped (the built-ins, 91 and 120 particles, would run instead).
+#[test]
+fn compression_part_runs_a_structure_file() {
+    use agglomerate_fmu::study::{run_part_on, StudyError};
+    let dir = std::env::temp_dir().join(format!("agg-study-file-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("my_doublet.csv");
+    std::fs::write(&file, "x,y,z\n0,0,-2.125e-3\n0,0,2.125e-3\n").unwrap();
+    let kind = StructureKind::File(file.clone());
+    let out = dir.join("figures");
+    let md = run_part_on(
+        Part::Compression,
+        &Params::default(),
+        Some(&kind),
+        &out,
+        &mut |_| {},
+    )
+    .unwrap();
+    println!("{md}");
+    // One table row (header, rule, one structure), with 2 particles and 1 bond.
+    let rows: Vec<&str> = md.lines().filter(|l| l.starts_with('|')).collect();
+    assert_eq!(rows.len(), 3, "{md}");
+    let cells: Vec<&str> = rows[2].split('|').map(str::trim).collect();
+    assert_eq!((cells[2], cells[3]), ("2", "1"), "{md}");
+    // Both panels of force_displacement.csv hold only this structure: 100 samples
+    // (1 mm every 0.01 mm) of force, 100 of secant stiffness.
+    let csv = std::fs::read_to_string(out.join("force_displacement.csv")).unwrap();
+    let data: Vec<&str> = csv.lines().skip(1).collect();
+    assert_eq!(data.len(), 2 * 100);
+    let series: std::collections::BTreeSet<&str> =
+        data.iter().map(|r| r.split(',').nth(1).unwrap()).collect();
+    assert_eq!(series.len(), 1, "{series:?}");
+    // The secant panel is F/u of the force panel, sample by sample (u in mm in the file).
+    let panel = |name: &str| -> Vec<(f64, f64)> {
+        data.iter()
+            .filter(|r| r.starts_with(name))
+            .map(|r| {
+                let f: Vec<&str> = r.rsplitn(3, ',').collect();
+                (f[1].parse().unwrap(), f[0].parse().unwrap())
+            })
+            .collect()
+    };
+    let force = panel("reaction force (N)");
+    let secant = panel("secant stiffness F/u (N/m)");
+    assert_eq!(force.len(), 100);
+    for ((u, f), (u2, k)) in force.iter().zip(&secant) {
+        assert_eq!(u, u2);
+        // Relative 1e-12: both numbers are printed with full precision ({:e}).
+        assert!(
+            (k - f / (u * 1e-3)).abs() <= 1e-12 * k.abs().max(1e-300),
+            "{u} {f} {k}"
+        );
+    }
+    // The rate part on the same file: the lower panel is F(u) at each speed minus F(u) at
+    // 2 mm/s, sample by sample, so it is exactly 0 for 2 mm/s and the difference of the
+    // upper panel's rows for the others. Catches a wrong reference run or sign.
+    run_part_on(
+        Part::Rate,
+        &Params::default(),
+        Some(&kind),
+        &out,
+        &mut |_| {},
+    )
+    .unwrap();
+    let csv = std::fs::read_to_string(out.join("rate_sensitivity.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv
+        .lines()
+        .skip(1)
+        .map(|r| r.split(',').collect())
+        .collect();
+    let values = |panel: &str, speed: &str| -> Vec<f64> {
+        rows.iter()
+            .filter(|r| r[0] == panel && r[1] == speed)
+            .map(|r| r[3].parse().unwrap())
+            .collect()
+    };
+    let f_ref = values("reaction force (N)", "2 mm/s");
+    assert_eq!(f_ref.len(), 100);
+    for speed in ["0.2 mm/s", "2 mm/s", "20 mm/s"] {
+        let f = values("reaction force (N)", speed);
+        let d = values("F(u) - F(u) at 2 mm/s (N)", speed);
+        assert_eq!(d.len(), 100, "{speed}");
+        for k in 0..100 {
+            // Exact: the file holds each number with full precision ({:e}), and the
+            // subtraction is the one the study does.
+            assert_eq!(d[k], f[k] - f_ref[k], "{speed}, sample {k}");
+        }
+    }
+    assert!(values("F(u) - F(u) at 2 mm/s (N)", "20 mm/s")
+        .iter()
+        .any(|d| *d != 0.0));
+    assert!(matches!(
+        run_part_on(
+            Part::Calibration,
+            &Params::default(),
+            Some(&kind),
+            &out,
+            &mut |_| {}
+        ),
+        Err(StudyError::StructureNotTaken(Part::Calibration))
+    ));
+    std::fs::remove_dir_all(&dir).unwrap();
 }
