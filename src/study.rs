@@ -416,10 +416,7 @@ pub fn run_part_on(
     if structure.is_some() && !takes_structure(part) {
         return Err(StudyError::StructureNotTaken(part));
     }
-    std::fs::create_dir_all(out_dir).map_err(|e| StudyError::Io {
-        path: out_dir.display().to_string(),
-        message: e.to_string(),
-    })?;
+    create_dir(out_dir)?;
     let mut md = String::new();
     let checkpoints = [0.2e-3, 0.4e-3, 0.6e-3, 0.8e-3, 1.0e-3];
     match part {
@@ -886,6 +883,13 @@ pub fn correlation(x: &[f64], y: &[f64]) -> f64 {
     sxy / (sxx * syy).sqrt()
 }
 
+fn create_dir(dir: &Path) -> Result<(), StudyError> {
+    std::fs::create_dir_all(dir).map_err(|e| StudyError::Io {
+        path: dir.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
 fn write_file(path: &Path, text: &str) -> Result<(), StudyError> {
     std::fs::write(path, text).map_err(|e| StudyError::Io {
         path: path.display().to_string(),
@@ -904,10 +908,7 @@ pub fn run_ensemble(
     progress: &mut dyn FnMut(&str),
 ) -> Result<String, StudyError> {
     use std::fmt::Write as _;
-    std::fs::create_dir_all(out_dir).map_err(|e| StudyError::Io {
-        path: out_dir.display().to_string(),
-        message: e.to_string(),
-    })?;
+    create_dir(out_dir)?;
     let members = sphere_ensemble(
         params,
         seeds,
@@ -1182,8 +1183,8 @@ pub fn sensitivity_run(
 
 /// Friction, restitution and time-step sensitivity: the cube (2 mm/s) and the spheres of
 /// seeds [`SENSITIVITY_SPHERE_SEEDS`] (at [`ENSEMBLE_SPEED_M_S`], as the ensemble) to 1 mm for
-/// each variant against the published reference (friction 0.3 both, restitution 0.5 both,
-/// automatic step); the time step 1e-7 s of the published study on a 0.1 mm run of the cube.
+/// each variant against the published reference (the parameters given: published friction 0.3 and
+/// restitution 0.9 by default, automatic step); the time step 1e-7 s of the published study on a 0.1 mm run of the cube.
 /// Writes `sensitivity.csv` and returns a Markdown summary.
 pub fn run_sensitivity(
     params: &Params,
@@ -1192,10 +1193,7 @@ pub fn run_sensitivity(
 ) -> Result<String, StudyError> {
     use rayon::prelude::*;
     use std::fmt::Write as _;
-    std::fs::create_dir_all(out_dir).map_err(|e| StudyError::Io {
-        path: out_dir.display().to_string(),
-        message: e.to_string(),
-    })?;
+    create_dir(out_dir)?;
     let variants: Vec<(String, Params)> = vec![
         ("reference".into(), params.clone()),
         (
