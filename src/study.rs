@@ -1183,8 +1183,9 @@ pub fn sensitivity_run(
 
 /// Friction, restitution and time-step sensitivity: the cube (2 mm/s) and the spheres of
 /// seeds [`SENSITIVITY_SPHERE_SEEDS`] (at [`ENSEMBLE_SPEED_M_S`], as the ensemble) to 1 mm for
-/// each variant against the published reference (the parameters given: published friction 0.3 and
-/// restitution 0.9 by default, automatic step); the time step 1e-7 s of the published study on a 0.1 mm run of the cube.
+/// each variant against the reference (the parameters given: by default the published
+/// friction 0.3 and restitution 0.9, automatic step); the time step 1e-7 s of the published
+/// study on a 0.1 mm run of the cube.
 /// Writes `sensitivity.csv` and returns a Markdown summary.
 pub fn run_sensitivity(
     params: &Params,
