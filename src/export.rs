@@ -31,30 +31,37 @@ impl Vtp {
 
     /// Appends a Float64 array of `components` values per tuple.
     fn array(&mut self, name: &str, components: usize, values: &[f64]) {
-        let _ = writeln!(
-            self.xml,
-            "<DataArray type=\"Float64\" Name=\"{name}\" NumberOfComponents=\"{components}\" \
-             format=\"appended\" offset=\"{}\"/>",
-            self.data.len()
+        self.appended(
+            "Float64",
+            name,
+            components,
+            values.iter().map(|v| v.to_le_bytes()),
         );
-        self.data
-            .extend_from_slice(&(8 * values.len() as u64).to_le_bytes());
-        for v in values {
-            self.data.extend_from_slice(&v.to_le_bytes());
-        }
     }
 
     fn int_array(&mut self, name: &str, values: &[i64]) {
+        self.appended("Int64", name, 1, values.iter().map(|v| v.to_le_bytes()));
+    }
+
+    /// The DataArray element of an appended array of 8-byte values, and its block (a UInt64
+    /// byte count, then the little-endian values) in the appended data.
+    fn appended(
+        &mut self,
+        vtk_type: &str,
+        name: &str,
+        components: usize,
+        values: impl ExactSizeIterator<Item = [u8; 8]>,
+    ) {
         let _ = writeln!(
             self.xml,
-            "<DataArray type=\"Int64\" Name=\"{name}\" NumberOfComponents=\"1\" \
+            "<DataArray type=\"{vtk_type}\" Name=\"{name}\" NumberOfComponents=\"{components}\" \
              format=\"appended\" offset=\"{}\"/>",
             self.data.len()
         );
         self.data
             .extend_from_slice(&(8 * values.len() as u64).to_le_bytes());
         for v in values {
-            self.data.extend_from_slice(&v.to_le_bytes());
+            self.data.extend_from_slice(&v);
         }
     }
 

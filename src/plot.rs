@@ -143,6 +143,25 @@ fn axes<'a, 'b>(
 }
 
 /// The legend of the series drawn so far, upper left.
+/// Draws one solid 2 px line with its legend entry.
+fn solid_line<'a, 'b: 'a>(
+    path: &Path,
+    chart: &mut Chart<'a, 'b>,
+    label: &str,
+    color: RGBAColor,
+    points: &[(f64, f64)],
+) -> Result<(), PlotError> {
+    chart
+        .draw_series(LineSeries::new(
+            points.iter().copied(),
+            color.stroke_width(2),
+        ))
+        .map_err(|e| err(path, e))?
+        .label(label)
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2)));
+    Ok(())
+}
+
 fn legend<'a, 'b: 'a>(path: &Path, chart: &mut Chart<'a, 'b>) -> Result<(), PlotError> {
     legend_at(path, chart, SeriesLabelPosition::UpperLeft)
 }
@@ -173,17 +192,7 @@ fn line_panel(
     let (x0, x1, y0, y1) = bounds(series.iter().flat_map(|(_, p)| p.iter().copied()));
     let mut chart = axes(path, area, caption, x0..x1, y0..y1, x_label, y_label)?;
     for (k, (name, points)) in series.iter().enumerate() {
-        let color = colour(k);
-        chart
-            .draw_series(LineSeries::new(
-                points.iter().copied(),
-                color.stroke_width(2),
-            ))
-            .map_err(|e| err(path, e))?
-            .label(*name)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
-            });
+        solid_line(path, &mut chart, name, colour(k), points)?;
     }
     let corner = emptiest_corner(
         series.iter().flat_map(|(_, p)| p.iter().copied()),
@@ -477,17 +486,7 @@ pub fn band_chart(
         .label(format!("{name}: median"))
         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 24, y)], c.stroke_width(2)));
     for (k, (label, points)) in lines.iter().enumerate() {
-        let color = colour(k + 1);
-        chart
-            .draw_series(LineSeries::new(
-                points.iter().copied(),
-                color.stroke_width(2),
-            ))
-            .map_err(|e| err(path, e))?
-            .label(*label)
-            .legend(move |(x, y)| {
-                PathElement::new(vec![(x, y), (x + 24, y)], color.stroke_width(2))
-            });
+        solid_line(path, &mut chart, label, colour(k + 1), points)?;
     }
     legend(path, &mut chart)?;
     root.present().map_err(|e| err(path, e))
