@@ -5,6 +5,7 @@
 //! Owns: run protocols and the statistics taken from them. Uses the library's [`World`]
 //! directly (the per-bond data it needs are not FMU outputs).
 
+use std::ops::ControlFlow;
 use std::path::Path;
 
 use crate::calibration::{self, DoubletSupport};
@@ -111,15 +112,9 @@ pub fn compress(
         particles: world.particles().len(),
         ..CompressionRun::default()
     };
-    let n = (u_max / sample_m).round() as usize;
     let mut peak: f64 = 0.0;
     let mut next_checkpoint = 0;
-    for k in 1..=n {
-        let u = u_max * k as f64 / n as f64;
-        world.advance(
-            sample_m / speed_m_s,
-            &PlatenPath::LinearTo { displacement_m: u },
-        )?;
+    ramp(&mut world, u_max, sample_m, speed_m_s, |world, u| {
         let o = world.observables();
         run.samples.push(o);
         while next_checkpoint < checkpoints_m.len() && u >= checkpoints_m[next_checkpoint] - 1e-12 {
@@ -146,11 +141,35 @@ pub fn compress(
                 run.force_drop_m = Some(u);
             }
             if run.force_drop_m.is_some_and(|d| u >= d + after_m - 1e-12) {
-                break;
+                return ControlFlow::Break(());
             }
         }
-    }
+        ControlFlow::Continue(())
+    })?;
     Ok(run)
+}
+
+/// Drives the top platen from 0 to `u_max_m` at `speed_m_s` in equal samples of about
+/// `sample_m` (m), calling `each(world, u)` after every sample until it breaks.
+fn ramp(
+    world: &mut World,
+    u_max_m: f64,
+    sample_m: f64,
+    speed_m_s: f64,
+    mut each: impl FnMut(&World, f64) -> ControlFlow<()>,
+) -> Result<(), ModelError> {
+    let n = (u_max_m / sample_m).round() as usize;
+    for k in 1..=n {
+        let u = u_max_m * k as f64 / n as f64;
+        world.advance(
+            sample_m / speed_m_s,
+            &PlatenPath::LinearTo { displacement_m: u },
+        )?;
+        if each(world, u).is_break() {
+            break;
+        }
+    }
+    Ok(())
 }
 
 /// One doublet of the calibration study.
@@ -825,13 +844,7 @@ pub fn sphere_ensemble(
                 bottom_contacts: near(&|i| parts.position_m[i].z - parts.radius_m[i] - bottom),
                 ..EnsembleMember::default()
             };
-            let n = (u_max_m / sample_m).round() as usize;
-            for k in 1..=n {
-                let u = u_max_m * k as f64 / n as f64;
-                world.advance(
-                    sample_m / speed_m_s,
-                    &PlatenPath::LinearTo { displacement_m: u },
-                )?;
+            ramp(&mut world, u_max_m, sample_m, speed_m_s, |world, _| {
                 let o = world.observables();
                 m.curve.push((o.applied_displacement_m, o.reaction_force_n));
                 if m.first_failure_m.is_none() && o.broken_bonds > 0 {
@@ -846,7 +859,8 @@ pub fn sphere_ensemble(
                 }
                 m.max_gap_strain_end = o.max_bond_gap_strain;
                 m.max_strain_end = o.max_bond_strain;
-            }
+                ControlFlow::Continue(())
+            })?;
             let top_now = world.platens().top_z0_m - world.platens().displacement_m;
             let parts = world.particles();
             m.top_contacts_end = (0..parts.len())
@@ -1149,23 +1163,18 @@ pub fn sensitivity_run(
     let structure = kind.build(params)?;
     let mut world = World::new(params, &structure)?;
     let sample_m = 0.01e-3;
-    let n = (u_max_m / sample_m).round() as usize;
     let mut r = SensitivityRun {
         force_half_mm_n: f64::NAN,
         ..SensitivityRun::default()
     };
-    for k in 1..=n {
-        let u = u_max_m * k as f64 / n as f64;
-        world.advance(
-            sample_m / speed_m_s,
-            &PlatenPath::LinearTo { displacement_m: u },
-        )?;
+    ramp(&mut world, u_max_m, sample_m, speed_m_s, |world, u| {
         let o = world.observables();
         if r.force_half_mm_n.is_nan() && u >= 0.5e-3 - 1e-12 {
             r.force_half_mm_n = o.reaction_force_n;
         }
         r.force_end_n = o.reaction_force_n;
-    }
+        ControlFlow::Continue(())
+    })?;
     let pl = world.platens();
     let top = pl.top_z0_m - pl.displacement_m;
     let bottom = pl.bottom_z_m;
