@@ -31,7 +31,7 @@ fn deform(w: &mut World) {
 }
 
 fn local_vector(w: &World) -> [f64; 9] {
-    let l = w.bonds().loads[0];
+    let l = w.bond_loads(0);
     [
         l.axial_n,
         l.shear_n[0],
@@ -41,7 +41,7 @@ fn local_vector(w: &World) -> [f64; 9] {
         l.bending_i_n_m[1],
         l.bending_j_n_m[0],
         l.bending_j_n_m[1],
-        w.bonds().current_length_m[0],
+        w.bond_current_length_m(0),
     ]
 }
 

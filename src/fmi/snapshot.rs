@@ -17,8 +17,9 @@ pub(super) struct Snapshot {
 
 /// Magic bytes at the start of a serialized FMU state.
 const STATE_MAGIC: &[u8; 8] = b"AGGLOFMU";
-/// Version of the serialized FMU state layout (header and payload).
-const STATE_FORMAT_VERSION: u32 = 2;
+/// Version of the serialized FMU state layout (header and payload). 3: the bonds no longer
+/// carry their last loads and lengths (recomputed from the particle state).
+const STATE_FORMAT_VERSION: u32 = 3;
 
 impl Instance {
     pub(super) fn insert_state(&mut self, model: ModelState) -> usize {

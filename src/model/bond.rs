@@ -17,6 +17,8 @@
 use nalgebra::{Matrix3, SMatrix, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
+use super::bond_kernel_lane::Lane;
+
 /// The 12x12 local element stiffness matrix (DOFs u, v, w, theta_x, theta_y, theta_z at end
 /// i, then at end j).
 pub type ElementMatrix = SMatrix<f64, 12, 12>;
@@ -235,38 +237,196 @@ pub struct BondDeformation {
     pub theta_j: Vector3<f64>,
 }
 
-/// Rotation vector (axis times angle, rad) of a unit quaternion, in (-pi, pi].
-fn rotation_vector(q: &UnitQuaternion<f64>) -> Vector3<f64> {
-    let q = q.quaternion();
-    let (w, v) = if q.w < 0.0 {
-        (-q.w, -q.imag())
-    } else {
-        (q.w, q.imag())
-    };
-    let s2 = v.norm_squared();
-    // Angle = 2 atan2(s, w); the vector is v * 2 atan(x) / (x w) with x = s / w. For the
-    // small rotations of bonds the series of atan(x)/x (error below x^10/11 < 1e-14 for
-    // x < 0.05) avoids the atan2 call and the square root.
-    if s2 < 0.0025 * w * w {
-        let inv_w = 1.0 / w;
-        let x2 = s2 * inv_w * inv_w;
-        let series = 1.0 - x2 * (1.0 / 3.0 - x2 * (1.0 / 5.0 - x2 * (1.0 / 7.0 - x2 / 9.0)));
-        v * (2.0 * series * inv_w)
-    } else {
-        let s = s2.sqrt();
-        v * (2.0 * s.atan2(w) / s)
+/// A quaternion (w, i, j, k) of lanes: one rotation per bond of the lane.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct QuatL<T> {
+    pub w: T,
+    pub i: T,
+    pub j: T,
+    pub k: T,
+}
+
+/// A 3-vector of lanes.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct V3<T> {
+    pub x: T,
+    pub y: T,
+    pub z: T,
+}
+
+impl QuatL<f64> {
+    fn of(q: &UnitQuaternion<f64>) -> Self {
+        let q = q.quaternion();
+        QuatL {
+            w: q.w,
+            i: q.i,
+            j: q.j,
+            k: q.k,
+        }
     }
 }
 
-/// Square root of a unit quaternion (half the rotation), without trigonometry:
-/// normalise(q + 1) on the hemisphere w >= 0.
-fn half_rotation(q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
-    let mut h = *q.quaternion();
-    if h.w < 0.0 {
-        h = -h;
+impl V3<f64> {
+    fn of(v: &Vector3<f64>) -> Self {
+        V3 {
+            x: v.x,
+            y: v.y,
+            z: v.z,
+        }
     }
-    h.w += 1.0;
-    normalized(h)
+
+    fn vector(&self) -> Vector3<f64> {
+        Vector3::new(self.x, self.y, self.z)
+    }
+}
+
+impl<T: Lane> QuatL<T> {
+    #[inline(always)]
+    fn conj(self) -> Self {
+        QuatL {
+            w: self.w,
+            i: -self.i,
+            j: -self.j,
+            k: -self.k,
+        }
+    }
+
+    /// The sign-flipped quaternion (the same rotation) where `m` is set.
+    #[inline(always)]
+    fn negate_where(self, m: T::Mask) -> Self {
+        QuatL {
+            w: T::select(m, -self.w, self.w),
+            i: T::select(m, -self.i, self.i),
+            j: T::select(m, -self.j, self.j),
+            k: T::select(m, -self.k, self.k),
+        }
+    }
+}
+
+/// Hamilton product a b, in the operation order of nalgebra's `Quaternion * Quaternion`.
+#[inline(always)]
+fn qmul<T: Lane>(a: &QuatL<T>, b: &QuatL<T>) -> QuatL<T> {
+    QuatL {
+        w: a.w * b.w - a.i * b.i - a.j * b.j - a.k * b.k,
+        i: a.w * b.i + a.i * b.w + a.j * b.k - a.k * b.j,
+        j: a.w * b.j - a.i * b.k + a.j * b.w + a.k * b.i,
+        k: a.w * b.k + a.i * b.j - a.j * b.i + a.k * b.w,
+    }
+}
+
+/// [`qmul`] for a right factor with b.i = 0 (the chord alignment): the terms with b.i left
+/// out (they are +-0 and change no non-zero sum).
+#[inline(always)]
+fn qmul_b0<T: Lane>(a: &QuatL<T>, b: &QuatL<T>) -> QuatL<T> {
+    QuatL {
+        w: a.w * b.w - a.j * b.j - a.k * b.k,
+        i: a.i * b.w + a.j * b.k - a.k * b.j,
+        j: a.w * b.j - a.i * b.k + a.j * b.w,
+        k: a.w * b.k + a.i * b.j + a.k * b.w,
+    }
+}
+
+/// [`qmul`] for a left factor with a.i = 0 (the inverse chord alignment).
+#[inline(always)]
+fn qmul_a0<T: Lane>(a: &QuatL<T>, b: &QuatL<T>) -> QuatL<T> {
+    QuatL {
+        w: a.w * b.w - a.j * b.j - a.k * b.k,
+        i: a.w * b.i + a.j * b.k - a.k * b.j,
+        j: a.w * b.j + a.j * b.w + a.k * b.i,
+        k: a.w * b.k - a.j * b.i + a.k * b.w,
+    }
+}
+
+/// Cross product a x b (nalgebra's operation order).
+#[inline(always)]
+fn cross<T: Lane>(a: &V3<T>, b: &V3<T>) -> V3<T> {
+    V3 {
+        x: a.y * b.z - a.z * b.y,
+        y: a.z * b.x - a.x * b.z,
+        z: a.x * b.y - a.y * b.x,
+    }
+}
+
+/// Normalises a non-zero quaternion with one division (nalgebra's norm of a 4-vector sums
+/// (i^2 + k^2) + (j^2 + w^2)).
+#[inline(always)]
+fn normalized_l<T: Lane>(q: QuatL<T>) -> QuatL<T> {
+    let inv = T::splat(1.0) / ((q.i * q.i + q.k * q.k) + (q.j * q.j + q.w * q.w)).sqrt();
+    QuatL {
+        w: q.w * inv,
+        i: q.i * inv,
+        j: q.j * inv,
+        k: q.k * inv,
+    }
+}
+
+/// Rotation vector (axis times angle, rad) of unit quaternions, in (-pi, pi]. Lanes where
+/// `exact` is clear and the angle is not small get the series value anyway (their result
+/// is not used: broken bonds).
+///
+/// Angle = 2 atan2(s, w); the vector is v * 2 atan(x) / (x w) with x = s / w. For the small
+/// rotations of bonds the series of atan(x)/x (error below x^10/11 < 1e-14 for x < 0.05)
+/// avoids the atan2 call and the square root, for all lanes at once; the rare lanes beyond
+/// take the exact form, one by one.
+#[inline(always)]
+pub(crate) fn rotation_vector_l<T: Lane>(q: QuatL<T>, exact: T::Mask) -> V3<T> {
+    let q = q.negate_where(q.w.lt(T::splat(0.0)));
+    let (w, v) = (
+        q.w,
+        V3 {
+            x: q.i,
+            y: q.j,
+            z: q.k,
+        },
+    );
+    let s2 = v.x * v.x + v.y * v.y + v.z * v.z;
+    let small = s2.lt(T::splat(0.0025) * w * w);
+    let inv_w = T::splat(1.0) / w;
+    let x2 = s2 * inv_w * inv_w;
+    let series = T::splat(1.0)
+        - x2 * (T::splat(1.0 / 3.0)
+            - x2 * (T::splat(1.0 / 5.0) - x2 * (T::splat(1.0 / 7.0) - x2 / T::splat(9.0))));
+    let f = T::splat(2.0) * series * inv_w;
+    let mut out = V3 {
+        x: v.x * f,
+        y: v.y * f,
+        z: v.z * f,
+    };
+    let large = !small & exact;
+    if T::any(large) {
+        for k in 0..T::LANES {
+            if T::mask_lane(large, k) {
+                let s = s2.lane(k).sqrt();
+                let f = 2.0 * s.atan2(w.lane(k)) / s;
+                out.x.set_lane(k, v.x.lane(k) * f);
+                out.y.set_lane(k, v.y.lane(k) * f);
+                out.z.set_lane(k, v.z.lane(k) * f);
+            }
+        }
+    }
+    out
+}
+
+/// Square root of unit quaternions (half the rotation), without trigonometry:
+/// normalise(q + 1) on the hemisphere w >= 0.
+#[inline(always)]
+fn half_rotation_l<T: Lane>(q: QuatL<T>) -> QuatL<T> {
+    let mut h = q.negate_where(q.w.lt(T::splat(0.0)));
+    h.w = h.w + T::splat(1.0);
+    normalized_l(h)
+}
+
+/// Rotation vector of one unit quaternion (the one-lane [`rotation_vector_l`]).
+#[cfg(test)]
+fn rotation_vector(q: &UnitQuaternion<f64>) -> Vector3<f64> {
+    rotation_vector_l(QuatL::of(q), true).vector()
+}
+
+/// Half the rotation of one unit quaternion (the one-lane [`half_rotation_l`]).
+#[cfg(test)]
+fn half_rotation(q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    let h = half_rotation_l(QuatL::of(q));
+    UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(h.w, h.i, h.j, h.k))
 }
 
 /// Normalises a non-zero quaternion with one division.
@@ -293,9 +453,116 @@ pub fn shortest_arc(a: &Vector3<f64>, b: &Vector3<f64>) -> UnitQuaternion<f64> {
     normalized(nalgebra::Quaternion::new(w, c.x, c.y, c.z))
 }
 
+/// The co-rotated deformation of the bonds of a lane ([`BondDeformation`] per lane, the
+/// frame as a row-major matrix).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct DeformationL<T> {
+    /// Rotation from the co-rotated local frame to the world, rows.
+    pub frame: [[T; 3]; 3],
+    /// L_now (m).
+    pub current_length_m: T,
+    /// L_now - L (m).
+    pub stretch_m: T,
+    /// Rotation vector of end i's attached frame relative to the co-rotated one (rad).
+    pub theta_i: V3<T>,
+    /// Same for end j (rad).
+    pub theta_j: V3<T>,
+}
+
+/// The particle states and bond reference data a lane of bonds reads.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BondInputL<T> {
+    pub x_i: V3<T>,
+    pub x_j: V3<T>,
+    pub q_i: QuatL<T>,
+    pub q_j: QuatL<T>,
+    pub attach_i: QuatL<T>,
+    pub attach_j: QuatL<T>,
+    /// Undeformed length L (m).
+    pub length_m: T,
+}
+
+/// Co-rotated deformation of a lane of bonds (SPEC.md section 2, total formulation): the one
+/// law behind [`deformation`] (one lane) and the bond kernel (4 or 8 lanes). `exact` marks
+/// the lanes whose large-angle rotation vectors must be exact (intact bonds).
+#[inline(always)]
+pub(crate) fn deformation_l<T: Lane>(b: &BondInputL<T>, exact: T::Mask) -> DeformationL<T> {
+    let chord = V3 {
+        x: b.x_j.x - b.x_i.x,
+        y: b.x_j.y - b.x_i.y,
+        z: b.x_j.z - b.x_i.z,
+    };
+    let current_length_m = (chord.x * chord.x + chord.y * chord.y + chord.z * chord.z).sqrt();
+    let end_i = qmul(&b.q_i, &b.attach_i);
+    let end_j = qmul(&b.q_j, &b.attach_j);
+    // Mean of the two attached frames: end_i composed with half the relative rotation.
+    let rel = qmul(&end_i.conj(), &end_j);
+    let half = half_rotation_l(rel);
+    let mean = qmul(&end_i, &half);
+    // The chord in the mean frame (nalgebra's inverse_transform_vector: the rotation by
+    // conj(mean), t = 2 v x c, c + w t + v x t), over its length.
+    let v = V3 {
+        x: -mean.i,
+        y: -mean.j,
+        z: -mean.k,
+    };
+    let t0 = cross(&v, &chord);
+    let two = T::splat(2.0);
+    let t = V3 {
+        x: t0.x * two,
+        y: t0.y * two,
+        z: t0.z * two,
+    };
+    let c2 = cross(&v, &t);
+    let inv_len = T::splat(1.0) / current_length_m;
+    let e = V3 {
+        x: (t.x * mean.w + c2.x + chord.x) * inv_len,
+        y: (t.y * mean.w + c2.y + chord.y) * inv_len,
+        z: (t.z * mean.w + c2.z + chord.z) * inv_len,
+    };
+    // Smallest rotation taking the mean frame's x axis onto the chord, in the mean frame
+    // ([`shortest_arc`] from x: quaternion (1 + e.x, 0, -e.z, e.y), normalised; a half turn
+    // about z for a chord opposite to x): frame = mean * align.
+    let w = T::splat(1.0) + e.x;
+    let opposite = w.lt(T::splat(1e-12));
+    let inv = T::splat(1.0) / (e.y * e.y + (e.z * e.z + w * w)).sqrt();
+    let half_turn = std::f64::consts::FRAC_PI_2;
+    let align = QuatL {
+        w: T::select(opposite, T::splat(half_turn.cos()), w * inv),
+        i: T::splat(0.0),
+        j: T::select(opposite, T::splat(0.0), -e.z * inv),
+        k: T::select(opposite, T::splat(half_turn.sin()), e.y * inv),
+    };
+    let f = qmul_b0(&mean, &align);
+    // The frame's rotation matrix (nalgebra's to_rotation_matrix).
+    let (ww, ii, jj, kk) = (f.w * f.w, f.i * f.i, f.j * f.j, f.k * f.k);
+    let ij = f.i * f.j * two;
+    let wk = f.w * f.k * two;
+    let wj = f.w * f.j * two;
+    let ik = f.i * f.k * two;
+    let jk = f.j * f.k * two;
+    let wi = f.w * f.i * two;
+    let frame = [
+        [ww + ii - jj - kk, ij - wk, wj + ik],
+        [wk + ij, ww - ii + jj - kk, jk - wi],
+        [ik - wj, wi + jk, ww - ii - jj + kk],
+    ];
+    // Attached frames relative to the co-rotated one: conj(mean) end_i = conj(half) and
+    // conj(mean) end_j = half (end_j = end_i half half, up to the sign of the quaternion).
+    let align_inv = align.conj();
+    DeformationL {
+        frame,
+        current_length_m,
+        stretch_m: current_length_m - b.length_m,
+        theta_i: rotation_vector_l(qmul_a0(&align_inv, &half.conj()), exact),
+        theta_j: rotation_vector_l(qmul_a0(&align_inv, &half), exact),
+    }
+}
+
 /// Co-rotated deformation of a bond from the particle states (SPEC.md section 2, total
 /// formulation). `attach_i`, `attach_j` are the bond's reference frame in the body frames
-/// of particles i and j; `q_i`, `q_j` the particle orientations.
+/// of particles i and j; `q_i`, `q_j` the particle orientations. The one-lane
+/// [`deformation_l`].
 pub fn deformation(
     x_i: &Vector3<f64>,
     x_j: &Vector3<f64>,
@@ -305,51 +572,156 @@ pub fn deformation(
     attach_j: &UnitQuaternion<f64>,
     length_m: f64,
 ) -> BondDeformation {
-    let chord = x_j - x_i;
-    let current_length_m = chord.norm();
-    let end_i = q_i * attach_i;
-    let end_j = q_j * attach_j;
-    // Mean of the two attached frames: end_i composed with half the relative rotation.
-    let rel = end_i.inverse() * end_j;
-    let half = half_rotation(&rel);
-    let mean = end_i * half;
-    // Smallest rotation taking the mean frame's x axis onto the chord, expressed in the mean
-    // frame: frame = mean * align_local (= align_world * mean).
-    let e1_local = mean.inverse_transform_vector(&chord) * (1.0 / current_length_m);
-    let align_local = shortest_arc(&Vector3::x(), &e1_local);
-    let frame_q = mean * align_local;
-    // Attached frames relative to the co-rotated one: conj(mean) end_i = conj(half) and
-    // conj(mean) end_j = half (end_j = end_i half half, up to the sign of the quaternion).
-    let align_inv = align_local.inverse();
+    let d = deformation_l(
+        &BondInputL {
+            x_i: V3::of(x_i),
+            x_j: V3::of(x_j),
+            q_i: QuatL::of(q_i),
+            q_j: QuatL::of(q_j),
+            attach_i: QuatL::of(attach_i),
+            attach_j: QuatL::of(attach_j),
+            length_m,
+        },
+        true,
+    );
+    let m = d.frame;
     BondDeformation {
-        frame: frame_q.to_rotation_matrix().into_inner(),
-        current_length_m,
-        stretch_m: current_length_m - length_m,
-        theta_i: rotation_vector(&(align_inv * half.inverse())),
-        theta_j: rotation_vector(&(align_inv * half)),
+        frame: Matrix3::new(
+            m[0][0], m[0][1], m[0][2], m[1][0], m[1][1], m[1][2], m[2][0], m[2][1], m[2][2],
+        ),
+        current_length_m: d.current_length_m,
+        stretch_m: d.stretch_m,
+        theta_i: d.theta_i.vector(),
+        theta_j: d.theta_j.vector(),
+    }
+}
+
+/// [`BeamCoefficients`] of a lane of bonds.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct CoefficientsL<T> {
+    /// E A / L (N/m).
+    pub axial_n_m: T,
+    /// G J / L (N m/rad).
+    pub torsion_n_m_rad: T,
+    /// (4 + Phi) E I / ((1 + Phi) L) (N m/rad).
+    pub bending_diag_n_m_rad: T,
+    /// (2 - Phi) E I / ((1 + Phi) L) (N m/rad).
+    pub bending_off_n_m_rad: T,
+}
+
+/// [`LocalLoads`] of a lane of bonds.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LoadsL<T> {
+    pub axial_n: T,
+    pub shear_n: [T; 2],
+    pub torsion_n_m: T,
+    pub bending_i_n_m: [T; 2],
+    pub bending_j_n_m: [T; 2],
+}
+
+/// [`BondAction`] of a lane of bonds.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct ActionL<T> {
+    pub force_on_j_n: V3<T>,
+    pub moment_on_i_n_m: V3<T>,
+    pub moment_on_j_n_m: V3<T>,
+}
+
+/// Local end loads of a lane of bonds (Timoshenko element, zero chord-relative transverse
+/// displacements; shear forces from moment equilibrium at the current length): the one law
+/// behind [`BeamCoefficients::local_loads`] and the bond kernel.
+#[inline(always)]
+pub(crate) fn local_loads_l<T: Lane>(c: &CoefficientsL<T>, d: &DeformationL<T>) -> LoadsL<T> {
+    let (ti, tj) = (d.theta_i, d.theta_j);
+    let kd = c.bending_diag_n_m_rad;
+    let ko = c.bending_off_n_m_rad;
+    // Bending moments, both planes (x-y: theta_z; x-z: theta_y).
+    let mz_i = kd * ti.z + ko * tj.z;
+    let mz_j = ko * ti.z + kd * tj.z;
+    let my_i = kd * ti.y + ko * tj.y;
+    let my_j = ko * ti.y + kd * tj.y;
+    let l = d.current_length_m;
+    LoadsL {
+        axial_n: c.axial_n_m * d.stretch_m,
+        // Moment equilibrium of the element: F_yj L = -(M_zi + M_zj), F_zj L = M_yi + M_yj.
+        shear_n: [-(mz_i + mz_j) / l, (my_i + my_j) / l],
+        torsion_n_m: c.torsion_n_m_rad * (tj.x - ti.x),
+        bending_i_n_m: [my_i, mz_i],
+        bending_j_n_m: [my_j, mz_j],
+    }
+}
+
+/// -(frame v) with nalgebra's order of the matrix-vector sums.
+#[inline(always)]
+fn neg_rotate<T: Lane>(m: &[[T; 3]; 3], v: &V3<T>) -> V3<T> {
+    V3 {
+        x: -(m[0][0] * v.x + m[0][1] * v.y + m[0][2] * v.z),
+        y: -(m[1][0] * v.x + m[1][1] * v.y + m[1][2] * v.z),
+        z: -(m[2][0] * v.x + m[2][1] * v.y + m[2][2] * v.z),
+    }
+}
+
+/// Global loads of a lane of bonds on their particles: the negative of the element nodal
+/// forces turned to the world (the bond restores its undeformed shape; stretching pulls the
+/// particles together). The one law behind [`LocalLoads::action`] and the bond kernel.
+#[inline(always)]
+pub(crate) fn action_l<T: Lane>(l: &LoadsL<T>, frame: &[[T; 3]; 3]) -> ActionL<T> {
+    let f_j = V3 {
+        x: l.axial_n,
+        y: l.shear_n[0],
+        z: l.shear_n[1],
+    };
+    let m_i = V3 {
+        x: -l.torsion_n_m,
+        y: l.bending_i_n_m[0],
+        z: l.bending_i_n_m[1],
+    };
+    let m_j = V3 {
+        x: l.torsion_n_m,
+        y: l.bending_j_n_m[0],
+        z: l.bending_j_n_m[1],
+    };
+    ActionL {
+        force_on_j_n: neg_rotate(frame, &f_j),
+        moment_on_i_n_m: neg_rotate(frame, &m_i),
+        moment_on_j_n_m: neg_rotate(frame, &m_j),
     }
 }
 
 impl BeamCoefficients {
+    /// The coefficients as a one-lane [`CoefficientsL`].
+    fn lane(&self) -> CoefficientsL<f64> {
+        CoefficientsL {
+            axial_n_m: self.axial_n_m,
+            torsion_n_m_rad: self.torsion_n_m_rad,
+            bending_diag_n_m_rad: self.bending_diag_n_m_rad,
+            bending_off_n_m_rad: self.bending_off_n_m_rad,
+        }
+    }
+
     /// Local end loads for a deformation (Timoshenko element, zero chord-relative transverse
-    /// displacements; shear forces from moment equilibrium at the current length).
+    /// displacements; shear forces from moment equilibrium at the current length). The
+    /// one-lane [`local_loads_l`].
     pub fn local_loads(&self, d: &BondDeformation) -> LocalLoads {
-        let (ti, tj) = (d.theta_i, d.theta_j);
-        let kd = self.bending_diag_n_m_rad;
-        let ko = self.bending_off_n_m_rad;
-        // Bending moments, both planes (x-y: theta_z; x-z: theta_y).
-        let mz_i = kd * ti.z + ko * tj.z;
-        let mz_j = ko * ti.z + kd * tj.z;
-        let my_i = kd * ti.y + ko * tj.y;
-        let my_j = ko * ti.y + kd * tj.y;
-        let l = d.current_length_m;
+        let m = &d.frame;
+        let dl = DeformationL {
+            frame: [
+                [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+            ],
+            current_length_m: d.current_length_m,
+            stretch_m: d.stretch_m,
+            theta_i: V3::of(&d.theta_i),
+            theta_j: V3::of(&d.theta_j),
+        };
+        let l = local_loads_l(&self.lane(), &dl);
         LocalLoads {
-            axial_n: self.axial_n_m * d.stretch_m,
-            // Moment equilibrium of the element: F_yj L = -(M_zi + M_zj), F_zj L = M_yi + M_yj.
-            shear_n: [-(mz_i + mz_j) / l, (my_i + my_j) / l],
-            torsion_n_m: self.torsion_n_m_rad * (tj.x - ti.x),
-            bending_i_n_m: [my_i, mz_i],
-            bending_j_n_m: [my_j, mz_j],
+            axial_n: l.axial_n,
+            shear_n: l.shear_n,
+            torsion_n_m: l.torsion_n_m,
+            bending_i_n_m: l.bending_i_n_m,
+            bending_j_n_m: l.bending_j_n_m,
         }
     }
 
@@ -370,21 +742,26 @@ impl LocalLoads {
     /// Global loads on the particles: the negative of the element nodal forces (the bond
     /// restores its undeformed shape; stretching pulls the particles together).
     pub fn action(&self, frame: &Matrix3<f64>) -> BondAction {
-        let f_j = Vector3::new(self.axial_n, self.shear_n[0], self.shear_n[1]);
-        let m_i = Vector3::new(
-            -self.torsion_n_m,
-            self.bending_i_n_m[0],
-            self.bending_i_n_m[1],
-        );
-        let m_j = Vector3::new(
-            self.torsion_n_m,
-            self.bending_j_n_m[0],
-            self.bending_j_n_m[1],
+        let l = LoadsL {
+            axial_n: self.axial_n,
+            shear_n: self.shear_n,
+            torsion_n_m: self.torsion_n_m,
+            bending_i_n_m: self.bending_i_n_m,
+            bending_j_n_m: self.bending_j_n_m,
+        };
+        let m = frame;
+        let a = action_l(
+            &l,
+            &[
+                [m[(0, 0)], m[(0, 1)], m[(0, 2)]],
+                [m[(1, 0)], m[(1, 1)], m[(1, 2)]],
+                [m[(2, 0)], m[(2, 1)], m[(2, 2)]],
+            ],
         );
         BondAction {
-            force_on_j_n: -(frame * f_j),
-            moment_on_i_n_m: -(frame * m_i),
-            moment_on_j_n_m: -(frame * m_j),
+            force_on_j_n: a.force_on_j_n.vector(),
+            moment_on_i_n_m: a.moment_on_i_n_m.vector(),
+            moment_on_j_n_m: a.moment_on_j_n_m.vector(),
         }
     }
 }
@@ -410,10 +787,6 @@ pub struct Bonds {
     pub shear_strength_pa: Vec<f64>,
     /// False once broken (for good).
     pub intact: Vec<bool>,
-    /// Local end loads of the last force evaluation.
-    pub loads: Vec<LocalLoads>,
-    /// Current centre distance at the last force evaluation (m).
-    pub current_length_m: Vec<f64>,
 }
 
 /// Reference frame whose x axis points along `dir` (any orthonormal y, z across it).

@@ -2,6 +2,8 @@
 //! integration, and the [`World`] that owns the state. No FFI, no file I/O.
 
 pub mod bond;
+mod bond_kernel;
+mod bond_kernel_lane;
 pub mod contact;
 mod error;
 pub mod neighbor;
@@ -15,6 +17,6 @@ pub use params::{ParamError, Params};
 pub use particles::Constraint;
 pub use platen::PlatenPath;
 pub use world::{
-    BondReport, ContactPartner, ContactReport, Observables, ParticleReport, World,
+    BondReport, ContactPartner, ContactReport, KernelPath, Observables, ParticleReport, World,
     HERTZ_OVERLAP_WARNING_FRACTION,
 };

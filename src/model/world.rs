@@ -6,13 +6,13 @@ use nalgebra::{SymmetricEigen, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::bond::{
-    self, bond_gap_m, bond_gap_strain, bond_strain, fails, reference_frame, BeamSection,
-    BondAction, Bonds, LocalLoads,
+    self, bond_gap_m, bond_gap_strain, bond_strain, reference_frame, BeamSection, Bonds, LocalLoads,
 };
+use super::bond_kernel::BondKernel;
+pub use super::bond_kernel::KernelPath;
 use super::contact::{damping_ratio, effective_shear, effective_youngs, harmonic, ContactPair};
 use super::neighbor::NeighborList;
 use super::particles::{Constraint, Particles};
@@ -25,9 +25,6 @@ use crate::structure::{cluster_labels, Structure};
 /// delta = 0.1 R the contact radius sqrt(R delta) is already 0.32 R, far from the small-strain
 /// contact Hertz assumes.
 pub const HERTZ_OVERLAP_WARNING_FRACTION: f64 = 0.1;
-
-/// Bonds per parallel work item; below twice this the bond loop runs on one thread.
-const BOND_CHUNK: usize = 1024;
 
 /// The observables of the FMU (SPEC.md, FMI.md interface contract), SI units.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
@@ -213,9 +210,9 @@ pub struct World {
     /// True once the Hertz range warning (an overlap beyond
     /// [`HERTZ_OVERLAP_WARNING_FRACTION`]) has been raised in this run.
     overlap_warned: bool,
-    /// Scratch buffer of per-bond actions (not state).
+    /// The bond kernel's derived cache of the bonds (not state: rebuilt when needed).
     #[serde(skip)]
-    actions: Vec<BondAction>,
+    bond_kernel: BondKernel,
     /// Warnings for the user (structure checks at build, contact-range checks while
     /// stepping), drained by [`World::take_warnings`]; not state.
     #[serde(skip)]
@@ -267,8 +264,6 @@ impl World {
             tensile_strength_pa: Vec::with_capacity(n_b),
             shear_strength_pa: Vec::with_capacity(n_b),
             intact: vec![true; n_b],
-            loads: vec![LocalLoads::default(); n_b],
-            current_length_m: Vec::with_capacity(n_b),
         };
         let mut rng = ChaCha8Rng::seed_from_u64(params.seed ^ 0x5eed_b0d5);
         let cov = params.bond_strength_cov;
@@ -313,7 +308,6 @@ impl World {
             bonds
                 .shear_strength_pa
                 .push(draw(params.bond_shear_strength_pa));
-            bonds.current_length_m.push(length_m);
         }
         let g_p = params.particle_shear_modulus_pa();
         let r_min = structure
@@ -386,7 +380,7 @@ impl World {
             time_s: 0.0,
             steps: 0,
             overlap_warned: false,
-            actions: Vec::new(),
+            bond_kernel: BondKernel::default(),
             warnings,
         };
         world.compute_forces(0.0);
@@ -641,97 +635,57 @@ impl World {
         }
     }
 
-    /// TBBM bond forces: per-bond actions in parallel into a buffer, then accumulated in
-    /// bond order (the same bits for any thread count).
+    /// TBBM bond forces of the intact bonds added to the particles' accumulators, failing
+    /// bonds broken (the bond kernel; the same bits for any thread count).
     fn bond_forces(&mut self) {
-        let n_b = self.bonds.len();
-        self.actions.resize(n_b, BondAction::default());
-        let particles = &self.particles;
-        let b = &mut self.bonds;
-        let ends = &b.ends;
-        let coefficients = &b.coefficients;
-        let sections = &b.section;
-        let attach_i = &b.attach_i;
-        let attach_j = &b.attach_j;
-        let sc = &b.compressive_strength_pa;
-        let st = &b.tensile_strength_pa;
-        let ss = &b.shear_strength_pa;
-        let work = |idx: usize,
-                    intact: &mut bool,
-                    loads: &mut LocalLoads,
-                    len_now: &mut f64,
-                    action: &mut BondAction| {
-            let (i, j) = (ends[idx].0 as usize, ends[idx].1 as usize);
-            if !*intact {
-                // A broken bond only reports its current length (bond strain export).
-                *len_now = (particles.position_m[j] - particles.position_m[i]).norm();
-                *loads = LocalLoads::default();
-                *action = BondAction::default();
-                return;
-            }
-            let d = bond::deformation(
-                &particles.position_m[i],
-                &particles.position_m[j],
-                &particles.orientation[i],
-                &particles.orientation[j],
-                &attach_i[idx],
-                &attach_j[idx],
-                sections[idx].length_m,
-            );
-            *len_now = d.current_length_m;
-            let l = coefficients[idx].local_loads(&d);
-            let s = l.stresses(sections[idx].radius_m);
-            if fails(&s, sc[idx], st[idx], ss[idx]) {
-                // Breakage is permanent; a broken bond carries nothing from now on.
-                *intact = false;
-                *loads = LocalLoads::default();
-                *action = BondAction::default();
-            } else {
-                *loads = l;
-                *action = l.action(&d.frame);
-            }
-        };
-        let intact = &mut b.intact;
-        let loads = &mut b.loads;
-        let len_now = &mut b.current_length_m;
-        let actions = &mut self.actions;
-        if n_b >= 2 * BOND_CHUNK {
-            intact
-                .par_chunks_mut(BOND_CHUNK)
-                .zip(loads.par_chunks_mut(BOND_CHUNK))
-                .zip(len_now.par_chunks_mut(BOND_CHUNK))
-                .zip(actions.par_chunks_mut(BOND_CHUNK))
-                .enumerate()
-                .for_each(|(c, (((it, lo), ln), ac))| {
-                    for k in 0..it.len() {
-                        work(
-                            c * BOND_CHUNK + k,
-                            &mut it[k],
-                            &mut lo[k],
-                            &mut ln[k],
-                            &mut ac[k],
-                        );
-                    }
-                });
-        } else {
-            for k in 0..n_b {
-                work(
-                    k,
-                    &mut intact[k],
-                    &mut loads[k],
-                    &mut len_now[k],
-                    &mut actions[k],
-                );
-            }
-        }
         let p = &mut self.particles;
-        for (k, a) in self.actions.iter().enumerate() {
-            let (i, j) = (self.bonds.ends[k].0 as usize, self.bonds.ends[k].1 as usize);
-            p.force_n[i] -= a.force_on_j_n;
-            p.force_n[j] += a.force_on_j_n;
-            p.torque_n_m[i] += a.moment_on_i_n_m;
-            p.torque_n_m[j] += a.moment_on_j_n_m;
+        self.bond_kernel.accumulate(
+            &mut self.bonds,
+            &p.position_m,
+            &p.orientation,
+            &mut p.force_n,
+            &mut p.torque_n_m,
+        );
+    }
+
+    /// Chooses the compiled bond kernel (`None`: the fastest one the CPU has, the default),
+    /// for benchmarks and tests; every path gives the same bits. Not state.
+    pub fn set_bond_kernel_path(&mut self, path: Option<KernelPath>) {
+        self.bond_kernel.set_path(path);
+    }
+
+    /// The bond kernel path in use.
+    pub fn bond_kernel_path(&self) -> KernelPath {
+        self.bond_kernel.path()
+    }
+
+    /// Current centre distance of bond `k` (m).
+    pub fn bond_current_length_m(&self, k: usize) -> f64 {
+        let (i, j) = self.bonds.ends[k];
+        let x = &self.particles.position_m;
+        (x[j as usize] - x[i as usize]).norm()
+    }
+
+    /// Local end loads of bond `k` at the current particle state (zero for a broken bond),
+    /// recomputed with the force law of the time step (total formulation: the same numbers
+    /// as the step's own evaluation at these positions).
+    pub fn bond_loads(&self, k: usize) -> LocalLoads {
+        let b = &self.bonds;
+        if !b.intact[k] {
+            return LocalLoads::default();
         }
+        let p = &self.particles;
+        let (i, j) = (b.ends[k].0 as usize, b.ends[k].1 as usize);
+        let d = bond::deformation(
+            &p.position_m[i],
+            &p.position_m[j],
+            &p.orientation[i],
+            &p.orientation[j],
+            &b.attach_i[k],
+            &b.attach_j[k],
+            b.section[k].length_m,
+        );
+        b.coefficients[k].local_loads(&d)
     }
 
     /// Effective mass of a pair: constrained particles count as infinitely heavy.
@@ -951,11 +905,9 @@ impl World {
                 continue;
             }
             o.intact_bonds += 1;
-            let s = self.bonds.loads[k].stresses(self.bonds.section[k].radius_m);
-            let strain = bond_strain(
-                self.bonds.section[k].length_m,
-                self.bonds.current_length_m[k],
-            );
+            let s = self.bond_loads(k).stresses(self.bonds.section[k].radius_m);
+            let current_length_m = self.bond_current_length_m(k);
+            let strain = bond_strain(self.bonds.section[k].length_m, current_length_m);
             o.total_compressive_bond_stress_pa += s.compressive_pa;
             o.total_tensile_bond_stress_pa += s.tensile_pa;
             o.total_shear_bond_stress_pa += s.shear_pa;
@@ -965,7 +917,7 @@ impl World {
                 .max(s.quadratic_mean_pa());
             if let Some(e) = bond_gap_strain(
                 self.bonds.section[k].length_m,
-                self.bonds.current_length_m[k],
+                current_length_m,
                 self.bond_gap_m(k),
             ) {
                 gapped += 1;
@@ -1007,7 +959,9 @@ impl World {
         (0..self.bonds.len())
             .map(|k| {
                 let b = &self.bonds;
-                let s = b.loads[k].stresses(b.section[k].radius_m);
+                let loads = self.bond_loads(k);
+                let current_length_m = self.bond_current_length_m(k);
+                let s = loads.stresses(b.section[k].radius_m);
                 let gap_m = self.bond_gap_m(k);
                 BondReport {
                     i: b.ends[k].0 as usize,
@@ -1015,19 +969,15 @@ impl World {
                     intact: b.intact[k],
                     length_m: b.section[k].length_m,
                     radius_m: b.section[k].radius_m,
-                    current_length_m: b.current_length_m[k],
-                    strain: bond_strain(b.section[k].length_m, b.current_length_m[k]),
+                    current_length_m,
+                    strain: bond_strain(b.section[k].length_m, current_length_m),
                     compressive_stress_pa: s.compressive_pa,
                     tensile_stress_pa: s.tensile_pa,
                     shear_stress_pa: s.shear_pa,
                     gap_m,
-                    gap_strain: bond_gap_strain(
-                        b.section[k].length_m,
-                        b.current_length_m[k],
-                        gap_m,
-                    ),
+                    gap_strain: bond_gap_strain(b.section[k].length_m, current_length_m, gap_m),
                     quadratic_mean_stress_pa: s.quadratic_mean_pa(),
-                    loads: b.loads[k],
+                    loads,
                 }
             })
             .collect()
@@ -1205,8 +1155,6 @@ impl World {
             ("tensile strengths", b.tensile_strength_pa.len()),
             ("shear strengths", b.shear_strength_pa.len()),
             ("intact flags", b.intact.len()),
-            ("loads", b.loads.len()),
-            ("current lengths", b.current_length_m.len()),
         ];
         for (what, len) in per_bond {
             if len != m {

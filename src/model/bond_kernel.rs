@@ -1,0 +1,789 @@
+//! The bond kernel: TBBM bond forces of all bonds per time step, in lanes of 4 or 8 bonds.
+//!
+//! Owns: a derived cache of the bonds ([`BondKernel`]): the hot per-bond constants in blocks
+//! of [`BLOCK`] bonds (structure of arrays inside a block), and a fixed bond adjacency per
+//! particle (CSR) for the parallel force sums. The canonical bond data stay in
+//! [`Bonds`]; the cache is not state (not serialised) and is rebuilt from them when the bond
+//! or particle count differs (a new or deserialised world).
+//!
+//! The force law is [`bond::deformation_l`], [`bond::local_loads_l`] and [`bond::action_l`],
+//! the same generic code as the public scalar functions of [`bond`]; the failure test is the
+//! SPEC.md section 2 criterion of [`bond::fails`] in squared form (no square roots): a
+//! bond fails when sigma_T, sigma_C or tau exceeds its strength. No loads or stresses are
+//! stored: the formulation is total, so reports recompute them from the particle state.
+//!
+//! Instruction sets: the kernel is compiled three times, for baseline x86-64 (SSE2, lanes of
+//! 4), AVX2 (lanes of 4) and AVX-512 (lanes of 8), and the best one the CPU has is chosen at
+//! run time ([`KernelPath::detect`], with the `multiversion` crate: the library runs on any
+//! x86-64). Every lane does the same IEEE operations in the same order and nothing is fused
+//! (no FMA), so the three give the same bits (test `kernel_paths_give_the_same_bits`).
+//!
+//! Force sums: single-threaded, each bond's loads are added to its two particles in bond
+//! order as they are computed. Above [`PARALLEL_MIN_BONDS`] bonds, the bonds are evaluated in
+//! parallel into a per-bond buffer and each particle then gathers its bonds in bond order
+//! over the CSR adjacency: every particle sees the same sequence of additions as in the
+//! serial loop, so the bits do not depend on the number of threads (nor on the threshold).
+
+use multiversion::multiversion;
+use nalgebra::{UnitQuaternion, Vector3};
+use rayon::prelude::*;
+
+use super::bond::{
+    self, action_l, deformation_l, local_loads_l, BondInputL, Bonds, CoefficientsL, LoadsL, QuatL,
+    V3,
+};
+use super::bond_kernel_lane::{F64x, Lane, MaskX};
+
+/// Bonds per block of the cache (the widest lane).
+pub(crate) const BLOCK: usize = 8;
+
+/// From this many bonds on, bonds and force sums run in parallel.
+pub(crate) const PARALLEL_MIN_BONDS: usize = 2048;
+
+/// Bonds per parallel work item (a multiple of [`BLOCK`]).
+const CHUNK_BONDS: usize = 1024;
+
+/// Which compiled version of the kernel runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum KernelPath {
+    /// Baseline x86-64 (SSE2), lanes of 4 bonds.
+    Baseline,
+    /// AVX2, lanes of 4 bonds.
+    Avx2,
+    /// AVX-512 (F, DQ, VL), lanes of 8 bonds.
+    Avx512,
+}
+
+impl KernelPath {
+    /// The fastest path this CPU runs.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512dq")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+            {
+                return KernelPath::Avx512;
+            }
+            if std::arch::is_x86_feature_detected!("avx2") {
+                return KernelPath::Avx2;
+            }
+        }
+        KernelPath::Baseline
+    }
+
+    /// The paths this CPU runs, slowest first.
+    pub fn supported() -> Vec<Self> {
+        let best = Self::detect();
+        [KernelPath::Baseline, KernelPath::Avx2, KernelPath::Avx512]
+            .into_iter()
+            .filter(|p| *p as u8 <= best as u8)
+            .collect()
+    }
+}
+
+/// Hot constants of [`BLOCK`] bonds; lanes past the last bond repeat it (never used).
+#[derive(Debug, Clone, Copy, Default)]
+struct BondBlock {
+    i: [u32; BLOCK],
+    j: [u32; BLOCK],
+    /// Attached frames at i and j: w, i, j, k.
+    attach_i: [[f64; BLOCK]; 4],
+    attach_j: [[f64; BLOCK]; 4],
+    /// Undeformed length L (m).
+    length_m: [f64; BLOCK],
+    /// E A / L (N/m).
+    axial_n_m: [f64; BLOCK],
+    /// G J / L (N m/rad).
+    torsion_n_m_rad: [f64; BLOCK],
+    /// (4 + Phi) E I / ((1 + Phi) L) (N m/rad).
+    bending_diag_n_m_rad: [f64; BLOCK],
+    /// (2 - Phi) E I / ((1 + Phi) L) (N m/rad).
+    bending_off_n_m_rad: [f64; BLOCK],
+    /// 1 / A (1/m^2): axial stress per axial force.
+    inv_area_m2: [f64; BLOCK],
+    /// (r_b / I)^2 (1/m^6): squared bending stress per squared bending moment.
+    bending_stress_sq: [f64; BLOCK],
+    /// r_b / (2 I) (1/m^3): shear stress per torsional moment.
+    torsion_stress_m3: [f64; BLOCK],
+    /// (4 / (3 A))^2 (1/m^4): squared shear stress per squared shear force.
+    shear_stress_sq: [f64; BLOCK],
+    /// Strengths sigma_C, sigma_T, tau (Pa).
+    compressive_pa: [f64; BLOCK],
+    tensile_pa: [f64; BLOCK],
+    shear_pa: [f64; BLOCK],
+}
+
+/// Derived cache of the bonds for the kernel (not state; see the module docs).
+#[derive(Debug, Clone, Default)]
+pub(crate) struct BondKernel {
+    n_bonds: usize,
+    n_particles: usize,
+    blocks: Vec<BondBlock>,
+    /// CSR adjacency: the entries of particle p are `entries[offsets[p]..offsets[p + 1]]`,
+    /// each `2 k + end` (bond k, end 0 = i, 1 = j), in increasing bond order.
+    offsets: Vec<u32>,
+    entries: Vec<u32>,
+    /// Per-bond loads of the parallel path: force on j, moment on i, moment on j (N, N m).
+    actions: Vec<[f64; 9]>,
+    /// A path forced by [`BondKernel::set_path`] (benchmarks, tests); `None`: detected.
+    forced: Option<KernelPath>,
+}
+
+impl BondKernel {
+    /// Forces a kernel path (`None`: the detected one).
+    pub(crate) fn set_path(&mut self, path: Option<KernelPath>) {
+        self.forced = path;
+    }
+
+    /// The path the kernel runs.
+    pub(crate) fn path(&self) -> KernelPath {
+        self.forced.unwrap_or_else(detected)
+    }
+
+    /// Rebuilds the cache if it does not belong to `bonds` and `n_particles` particles.
+    fn ensure(&mut self, bonds: &Bonds, n_particles: usize) {
+        let n = bonds.len();
+        if self.n_bonds == n
+            && self.n_particles == n_particles
+            && self.blocks.len() == n.div_ceil(BLOCK)
+        {
+            return;
+        }
+        let forced = self.forced;
+        *self = Self::build(bonds, n_particles);
+        self.forced = forced;
+    }
+
+    fn build(b: &Bonds, n_particles: usize) -> Self {
+        let n = b.len();
+        let mut blocks = vec![BondBlock::default(); n.div_ceil(BLOCK)];
+        for (bi, blk) in blocks.iter_mut().enumerate() {
+            for lane in 0..BLOCK {
+                // Lanes past the end repeat the last bond.
+                let k = (bi * BLOCK + lane).min(n - 1);
+                let s = &b.section[k];
+                let c = &b.coefficients[k];
+                blk.i[lane] = b.ends[k].0;
+                blk.j[lane] = b.ends[k].1;
+                for (dst, q) in [
+                    (&mut blk.attach_i, &b.attach_i[k]),
+                    (&mut blk.attach_j, &b.attach_j[k]),
+                ] {
+                    let q = q.quaternion();
+                    dst[0][lane] = q.w;
+                    dst[1][lane] = q.i;
+                    dst[2][lane] = q.j;
+                    dst[3][lane] = q.k;
+                }
+                blk.length_m[lane] = s.length_m;
+                blk.axial_n_m[lane] = c.axial_n_m;
+                blk.torsion_n_m_rad[lane] = c.torsion_n_m_rad;
+                blk.bending_diag_n_m_rad[lane] = c.bending_diag_n_m_rad;
+                blk.bending_off_n_m_rad[lane] = c.bending_off_n_m_rad;
+                // SPEC.md section 2 stresses: F_x/A, r_b |M_b| / I, |M_x| r_b / (2 I),
+                // 4 |F_s| / (3 A).
+                let (r, a, i) = (s.radius_m, s.area_m2(), s.inertia_m4());
+                blk.inv_area_m2[lane] = 1.0 / a;
+                blk.bending_stress_sq[lane] = (r / i) * (r / i);
+                blk.torsion_stress_m3[lane] = r / (2.0 * i);
+                blk.shear_stress_sq[lane] = (4.0 / (3.0 * a)) * (4.0 / (3.0 * a));
+                blk.compressive_pa[lane] = b.compressive_strength_pa[k];
+                blk.tensile_pa[lane] = b.tensile_strength_pa[k];
+                blk.shear_pa[lane] = b.shear_strength_pa[k];
+            }
+        }
+        // CSR by counting sort over the bonds in order: each particle's list is in bond order.
+        let mut offsets = vec![0u32; n_particles + 1];
+        for &(i, j) in &b.ends {
+            offsets[i as usize + 1] += 1;
+            offsets[j as usize + 1] += 1;
+        }
+        for p in 0..n_particles {
+            offsets[p + 1] += offsets[p];
+        }
+        let mut fill: Vec<u32> = offsets[..n_particles].to_vec();
+        let mut entries = vec![0u32; 2 * n];
+        for (k, &(i, j)) in b.ends.iter().enumerate() {
+            for (end, p) in [(0u32, i), (1u32, j)] {
+                let slot = &mut fill[p as usize];
+                entries[*slot as usize] = 2 * k as u32 + end;
+                *slot += 1;
+            }
+        }
+        Self {
+            n_bonds: n,
+            n_particles,
+            blocks,
+            offsets,
+            entries,
+            actions: Vec::new(),
+            forced: None,
+        }
+    }
+
+    /// Adds the bond forces and moments of all intact bonds to `force_n` and `torque_n_m`
+    /// and breaks the bonds that fail (SPEC.md section 2: first exceedance, for good).
+    pub(crate) fn accumulate(
+        &mut self,
+        bonds: &mut Bonds,
+        position_m: &[Vector3<f64>],
+        orientation: &[UnitQuaternion<f64>],
+        force_n: &mut [Vector3<f64>],
+        torque_n_m: &mut [Vector3<f64>],
+    ) {
+        self.ensure(bonds, position_m.len());
+        if bonds.is_empty() {
+            return;
+        }
+        let path = self.path();
+        let state = State {
+            position_m,
+            orientation,
+        };
+        let intact = &mut bonds.intact;
+        if self.n_bonds < PARALLEL_MIN_BONDS {
+            let mut sink = Accumulate {
+                force_n,
+                torque_n_m,
+            };
+            run_path(path, &self.blocks, &state, intact, &mut sink);
+            return;
+        }
+        self.actions.resize(self.n_bonds, [0.0; 9]);
+        let per_chunk = CHUNK_BONDS / BLOCK;
+        self.blocks
+            .par_chunks(per_chunk)
+            .zip(intact.par_chunks_mut(CHUNK_BONDS))
+            .zip(self.actions.par_chunks_mut(CHUNK_BONDS))
+            .for_each(|((blocks, intact), actions)| {
+                let mut sink = Store { actions };
+                run_path(path, blocks, &state, intact, &mut sink);
+            });
+        let intact = &bonds.intact;
+        let (offsets, entries, actions) = (&self.offsets, &self.entries, &self.actions);
+        force_n
+            .par_iter_mut()
+            .zip(torque_n_m.par_iter_mut())
+            .enumerate()
+            .with_min_len(512)
+            .for_each(|(p, (f, t))| {
+                let (from, to) = (offsets[p] as usize, offsets[p + 1] as usize);
+                for &e in &entries[from..to] {
+                    let k = (e >> 1) as usize;
+                    if !intact[k] {
+                        continue;
+                    }
+                    let a = &actions[k];
+                    let fj = Vector3::new(a[0], a[1], a[2]);
+                    // The serial loop's additions: f_i -= F_j, t_i += M_i; f_j += F_j,
+                    // t_j += M_j.
+                    if e & 1 == 0 {
+                        *f -= fj;
+                        *t += Vector3::new(a[3], a[4], a[5]);
+                    } else {
+                        *f += fj;
+                        *t += Vector3::new(a[6], a[7], a[8]);
+                    }
+                }
+            });
+    }
+}
+
+/// The detected path, once per process.
+fn detected() -> KernelPath {
+    static PATH: std::sync::OnceLock<KernelPath> = std::sync::OnceLock::new();
+    *PATH.get_or_init(KernelPath::detect)
+}
+
+/// The particle state the bonds read.
+struct State<'a> {
+    position_m: &'a [Vector3<f64>],
+    orientation: &'a [UnitQuaternion<f64>],
+}
+
+/// Where a bond's loads go.
+trait Sink {
+    /// Bond `k` (index within the run of blocks) between particles `i` and `j` carries `a`: force on
+    /// j, moment on i, moment on j.
+    fn put(&mut self, k: usize, i: usize, j: usize, a: [f64; 9]);
+}
+
+/// Serial: straight into the particles' accumulators.
+struct Accumulate<'a> {
+    force_n: &'a mut [Vector3<f64>],
+    torque_n_m: &'a mut [Vector3<f64>],
+}
+
+impl Sink for Accumulate<'_> {
+    #[inline(always)]
+    fn put(&mut self, _k: usize, i: usize, j: usize, a: [f64; 9]) {
+        let fj = Vector3::new(a[0], a[1], a[2]);
+        self.force_n[i] -= fj;
+        self.force_n[j] += fj;
+        self.torque_n_m[i] += Vector3::new(a[3], a[4], a[5]);
+        self.torque_n_m[j] += Vector3::new(a[6], a[7], a[8]);
+    }
+}
+
+/// Parallel: into the per-bond buffer, gathered per particle afterwards.
+struct Store<'a> {
+    actions: &'a mut [[f64; 9]],
+}
+
+impl Sink for Store<'_> {
+    #[inline(always)]
+    fn put(&mut self, k: usize, _i: usize, _j: usize, a: [f64; 9]) {
+        self.actions[k] = a;
+    }
+}
+
+/// Runs `blocks` on `path`; `intact` holds exactly their bonds' flags.
+fn run_path<S: Sink>(
+    path: KernelPath,
+    blocks: &[BondBlock],
+    state: &State,
+    intact: &mut [bool],
+    sink: &mut S,
+) {
+    match path {
+        KernelPath::Baseline => run::<4, S>(blocks, state, intact, sink),
+        KernelPath::Avx2 => run_avx2(blocks, state, intact, sink),
+        KernelPath::Avx512 => run_avx512(blocks, state, intact, sink),
+    }
+}
+
+/// The kernel compiled for AVX2 (the baseline clone where the CPU lacks it).
+#[multiversion(targets("x86_64+avx2+avx"))]
+fn run_avx2<S: Sink>(blocks: &[BondBlock], state: &State, intact: &mut [bool], sink: &mut S) {
+    run::<4, S>(blocks, state, intact, sink)
+}
+
+/// The kernel compiled for AVX-512 (the baseline clone where the CPU lacks it).
+#[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl+avx2+avx"))]
+fn run_avx512<S: Sink>(blocks: &[BondBlock], state: &State, intact: &mut [bool], sink: &mut S) {
+    run::<8, S>(blocks, state, intact, sink)
+}
+
+/// Lane `off..off + N` of a block row.
+#[inline(always)]
+fn ld<const N: usize>(row: &[f64; BLOCK], off: usize) -> F64x<N> {
+    let mut out = [0.0; N];
+    out.copy_from_slice(&row[off..off + N]);
+    F64x(out)
+}
+
+#[inline(always)]
+fn ldq<const N: usize>(rows: &[[f64; BLOCK]; 4], off: usize) -> QuatL<F64x<N>> {
+    QuatL {
+        w: ld(&rows[0], off),
+        i: ld(&rows[1], off),
+        j: ld(&rows[2], off),
+        k: ld(&rows[3], off),
+    }
+}
+
+/// All bonds of `blocks` in lanes of `N`, in bond order.
+#[inline(always)]
+fn run<const N: usize, S: Sink>(
+    blocks: &[BondBlock],
+    state: &State,
+    intact: &mut [bool],
+    sink: &mut S,
+) {
+    let n = intact.len();
+    for (bi, blk) in blocks.iter().enumerate() {
+        for off in (0..BLOCK).step_by(N) {
+            let base = bi * BLOCK + off;
+            if base >= n {
+                return;
+            }
+            let mut active = [0u64; N];
+            for (k, a) in active.iter_mut().enumerate() {
+                if base + k < n && intact[base + k] {
+                    *a = u64::MAX;
+                }
+            }
+            let active = MaskX(active);
+            if !F64x::<N>::any(active) {
+                continue;
+            }
+            let (a, fails) = lanes::<N>(blk, off, state, active);
+            for k in 0..N {
+                if !MaskX::lane_set(active, k) {
+                    continue;
+                }
+                if MaskX::lane_set(fails, k) {
+                    // Breakage is permanent; a broken bond carries nothing from now on.
+                    intact[base + k] = false;
+                    continue;
+                }
+                sink.put(
+                    base + k,
+                    blk.i[off + k] as usize,
+                    blk.j[off + k] as usize,
+                    [
+                        a.force_on_j_n.x.0[k],
+                        a.force_on_j_n.y.0[k],
+                        a.force_on_j_n.z.0[k],
+                        a.moment_on_i_n_m.x.0[k],
+                        a.moment_on_i_n_m.y.0[k],
+                        a.moment_on_i_n_m.z.0[k],
+                        a.moment_on_j_n_m.x.0[k],
+                        a.moment_on_j_n_m.y.0[k],
+                        a.moment_on_j_n_m.z.0[k],
+                    ],
+                );
+            }
+        }
+    }
+}
+
+impl<const N: usize> MaskX<N> {
+    #[inline(always)]
+    fn lane_set(m: Self, k: usize) -> bool {
+        m.0[k] != 0
+    }
+}
+
+/// Loads and failure mask of the `N` bonds `off..off + N` of a block.
+#[inline(always)]
+fn lanes<const N: usize>(
+    blk: &BondBlock,
+    off: usize,
+    state: &State,
+    active: MaskX<N>,
+) -> (bond::ActionL<F64x<N>>, MaskX<N>) {
+    // Gather the particle states of both ends.
+    let mut x = [[[0.0; N]; 3]; 2];
+    let mut q = [[[0.0; N]; 4]; 2];
+    for k in 0..N {
+        for (end, idx) in [blk.i[off + k], blk.j[off + k]].into_iter().enumerate() {
+            let p = &state.position_m[idx as usize];
+            let o = state.orientation[idx as usize].quaternion();
+            x[end][0][k] = p.x;
+            x[end][1][k] = p.y;
+            x[end][2][k] = p.z;
+            q[end][0][k] = o.w;
+            q[end][1][k] = o.i;
+            q[end][2][k] = o.j;
+            q[end][3][k] = o.k;
+        }
+    }
+    let v3 = |a: &[[f64; N]; 3]| V3 {
+        x: F64x(a[0]),
+        y: F64x(a[1]),
+        z: F64x(a[2]),
+    };
+    let quat = |a: &[[f64; N]; 4]| QuatL {
+        w: F64x(a[0]),
+        i: F64x(a[1]),
+        j: F64x(a[2]),
+        k: F64x(a[3]),
+    };
+    let input = BondInputL {
+        x_i: v3(&x[0]),
+        x_j: v3(&x[1]),
+        q_i: quat(&q[0]),
+        q_j: quat(&q[1]),
+        attach_i: ldq(&blk.attach_i, off),
+        attach_j: ldq(&blk.attach_j, off),
+        length_m: ld(&blk.length_m, off),
+    };
+    let d = deformation_l(&input, active);
+    let c = CoefficientsL {
+        axial_n_m: ld(&blk.axial_n_m, off),
+        torsion_n_m_rad: ld(&blk.torsion_n_m_rad, off),
+        bending_diag_n_m_rad: ld(&blk.bending_diag_n_m_rad, off),
+        bending_off_n_m_rad: ld(&blk.bending_off_n_m_rad, off),
+    };
+    let loads = local_loads_l(&c, &d);
+    let fails = fails_l(&loads, blk, off);
+    (action_l(&loads, &d.frame), fails)
+}
+
+/// The SPEC.md section 2 failure test of [`bond::fails`] in squared form, per lane:
+/// sigma_T = F_x/A + r_b |M_b|/I > S_T  <=>  d_T = S_T - F_x/A < 0 or (r_b/I)^2 |M_b|^2 > d_T^2
+/// (|M_b| the larger end moment), alike for sigma_C = r_b |M_b|/I - F_x/A > S_C and
+/// tau = |M_x| r_b/(2 I) + 4 |F_s|/(3 A) > S_tau.
+#[inline(always)]
+fn fails_l<const N: usize>(l: &LoadsL<F64x<N>>, blk: &BondBlock, off: usize) -> MaskX<N> {
+    let zero = F64x::<N>::splat(0.0);
+    let axial = l.axial_n * ld(&blk.inv_area_m2, off);
+    let sq = |v: [F64x<N>; 2]| v[0] * v[0] + v[1] * v[1];
+    let (m_i, m_j) = (sq(l.bending_i_n_m), sq(l.bending_j_n_m));
+    let bend = ld(&blk.bending_stress_sq, off) * F64x::select(m_i.gt(m_j), m_i, m_j);
+    let d_t = ld(&blk.tensile_pa, off) - axial;
+    let d_c = ld(&blk.compressive_pa, off) + axial;
+    let d_s = ld(&blk.shear_pa, off) - l.torsion_n_m.abs() * ld(&blk.torsion_stress_m3, off);
+    let shear = ld(&blk.shear_stress_sq, off) * sq(l.shear_n);
+    d_t.lt(zero)
+        | bend.gt(d_t * d_t)
+        | d_c.lt(zero)
+        | bend.gt(d_c * d_c)
+        | d_s.lt(zero)
+        | shear.gt(d_s * d_s)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::bond::{deformation, fails, BeamSection, LocalLoads};
+    use crate::model::particles::Particles;
+    use crate::model::{Params, World};
+    use crate::structure::{diamond_block, spherical_random};
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr::{Distribution, Uniform};
+
+    /// The bonds and a randomly disturbed particle state of a world: centres moved by up to
+    /// 10 um, every particle turned by up to 0.02 rad and every 7th by up to 0.4 rad (rotation
+    /// vectors beyond the series range: the exact atan2 lanes; stresses beyond the strengths:
+    /// failing bonds), and the two ends of bond 3 swapped (a chord opposite to the bond's
+    /// frame: the half-turn alignment).
+    fn disturbed(world: &World, seed: u64) -> (Bonds, Particles) {
+        let bonds = world.bonds().clone();
+        let mut p = world.particles().clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let u = Uniform::new(-1.0, 1.0).unwrap();
+        for k in 0..p.len() {
+            let amp = if k % 7 == 0 { 0.4 } else { 0.02 };
+            let rot = Vector3::new(u.sample(&mut rng), u.sample(&mut rng), u.sample(&mut rng));
+            p.orientation[k] = UnitQuaternion::from_scaled_axis(rot * amp);
+            for c in 0..3 {
+                p.position_m[k][c] += 1e-5 * u.sample(&mut rng);
+            }
+        }
+        let (i, j) = bonds.ends[3];
+        p.position_m.swap(i as usize, j as usize);
+        (bonds, p)
+    }
+
+    /// The bond forces by the public scalar functions, bond by bond as the step did before
+    /// the kernel: deformation, local loads, stresses, failure test, global action, summed in
+    /// bond order. Returns forces, torques, intact flags.
+    #[allow(clippy::needless_range_loop)]
+    fn scalar_reference(
+        bonds: &Bonds,
+        p: &Particles,
+    ) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Vec<bool>) {
+        let n = p.len();
+        let mut f = vec![Vector3::zeros(); n];
+        let mut t = vec![Vector3::zeros(); n];
+        let mut intact = bonds.intact.clone();
+        for k in 0..bonds.len() {
+            if !intact[k] {
+                continue;
+            }
+            let (i, j) = (bonds.ends[k].0 as usize, bonds.ends[k].1 as usize);
+            let d = deformation(
+                &p.position_m[i],
+                &p.position_m[j],
+                &p.orientation[i],
+                &p.orientation[j],
+                &bonds.attach_i[k],
+                &bonds.attach_j[k],
+                bonds.section[k].length_m,
+            );
+            let l = bonds.coefficients[k].local_loads(&d);
+            let s = l.stresses(bonds.section[k].radius_m);
+            if fails(
+                &s,
+                bonds.compressive_strength_pa[k],
+                bonds.tensile_strength_pa[k],
+                bonds.shear_strength_pa[k],
+            ) {
+                intact[k] = false;
+                continue;
+            }
+            let a = l.action(&d.frame);
+            f[i] -= a.force_on_j_n;
+            f[j] += a.force_on_j_n;
+            t[i] += a.moment_on_i_n_m;
+            t[j] += a.moment_on_j_n_m;
+        }
+        (f, t, intact)
+    }
+
+    fn bits(v: &[Vector3<f64>]) -> Vec<u64> {
+        v.iter()
+            .flat_map(|x| x.iter().map(|c| c.to_bits()))
+            .collect()
+    }
+
+    /// Runs the kernel on `path` and compares forces, torques and intact flags bit for bit
+    /// with the scalar reference. Returns the number of failed and of intact bonds.
+    fn compare(bonds: &Bonds, p: &Particles, path: KernelPath) -> (usize, usize) {
+        let (f_ref, t_ref, intact_ref) = scalar_reference(bonds, p);
+        let mut b = bonds.clone();
+        let mut f = vec![Vector3::zeros(); p.len()];
+        let mut t = vec![Vector3::zeros(); p.len()];
+        let mut kernel = BondKernel::default();
+        kernel.set_path(Some(path));
+        kernel.accumulate(&mut b, &p.position_m, &p.orientation, &mut f, &mut t);
+        assert_eq!(b.intact, intact_ref, "{path:?}: intact flags");
+        assert_eq!(bits(&f), bits(&f_ref), "{path:?}: forces");
+        assert_eq!(bits(&t), bits(&t_ref), "{path:?}: torques");
+        let failed = bonds.intact_count() - b.intact_count();
+        (failed, b.intact_count())
+    }
+
+    /// Every kernel path this CPU runs gives the bits of the scalar law on the same inputs,
+    /// with lanes past the last bond (425 bonds = 53 blocks + 1), atan2 lanes, a half-turn
+    /// alignment and failing bonds. Catches: an instruction set path or lane width that
+    /// computes differently (e.g. a contracted multiply-add, a lane mixed up in a select or
+    /// a gather), a padding lane that leaks into the sums, a wrong failure mask.
+    #[test]
+    fn kernel_paths_give_the_same_bits() {
+        let params = Params::default();
+        let s = spherical_random(params.particle_radius_m, 1).unwrap();
+        let world = World::new(&params, &s).unwrap();
+        assert_eq!(world.bonds().len() % BLOCK, 1);
+        let (bonds, p) = disturbed(&world, 7);
+        // The inputs reach the rare branches.
+        let theta_max = (0..bonds.len())
+            .map(|k| {
+                let (i, j) = (bonds.ends[k].0 as usize, bonds.ends[k].1 as usize);
+                let d = deformation(
+                    &p.position_m[i],
+                    &p.position_m[j],
+                    &p.orientation[i],
+                    &p.orientation[j],
+                    &bonds.attach_i[k],
+                    &bonds.attach_j[k],
+                    bonds.section[k].length_m,
+                );
+                d.theta_i.norm().max(d.theta_j.norm())
+            })
+            .fold(0.0, f64::max);
+        // atan(x)/x series up to x = tan(theta/2) < 0.05, theta < 0.1 rad.
+        assert!(theta_max > 0.2, "largest bond rotation {theta_max} rad");
+        let paths = KernelPath::supported();
+        println!("kernel paths run on this CPU: {paths:?}");
+        for path in paths {
+            let (failed, intact) = compare(&bonds, &p, path);
+            assert!(
+                failed > 0 && intact > 100,
+                "{failed} failed, {intact} intact"
+            );
+        }
+    }
+
+    /// The parallel path (above PARALLEL_MIN_BONDS: per-bond buffer, gather per particle
+    /// over the CSR adjacency) on 2 threads gives the bits of the serial scalar sum.
+    /// Catches: a gather out of bond order, a wrong end in the CSR entry, a broken bond still
+    /// gathered, a chunk offset error.
+    #[test]
+    fn parallel_gather_gives_the_serial_bits() {
+        let params = Params::default();
+        let s = diamond_block(6, 4.25e-3, params.particle_radius_m);
+        let world = World::new(&params, &s).unwrap();
+        assert!(world.bonds().len() >= PARALLEL_MIN_BONDS + CHUNK_BONDS);
+        let (bonds, p) = disturbed(&world, 11);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            let (failed, intact) = compare(&bonds, &p, KernelPath::detect());
+            assert!(
+                failed > 0 && intact > 1000,
+                "{failed} failed, {intact} intact"
+            );
+        });
+    }
+
+    /// The squared failure test of the kernel decides as [`fails`] on the stresses of
+    /// [`LocalLoads::stresses`], for random loads around the strengths (each criterion alone
+    /// and all together), except within 1e-9 of a strength (where the two roundings may
+    /// differ). Catches a wrong sign of the axial term, a lost case d < 0, the smaller end
+    /// moment instead of the larger one, a wrong stress constant.
+    #[test]
+    fn squared_failure_test_matches_the_stresses() {
+        let section = BeamSection {
+            length_m: 4.25e-3,
+            radius_m: 1.3e-3,
+            youngs_modulus_pa: 136e6,
+            shear_modulus_pa: 136e6 / 2.8,
+            shear_coefficient: 0.9,
+        };
+        let (sc, st, ss) = (50e6, 10e6, 12e6);
+        let n = BLOCK;
+        let bonds = Bonds {
+            ends: vec![(0, 1); n],
+            section: vec![section; n],
+            coefficients: vec![section.coefficients(); n],
+            attach_i: vec![UnitQuaternion::identity(); n],
+            attach_j: vec![UnitQuaternion::identity(); n],
+            compressive_strength_pa: vec![sc; n],
+            tensile_strength_pa: vec![st; n],
+            shear_strength_pa: vec![ss; n],
+            intact: vec![true; n],
+        };
+        let kernel = BondKernel::build(&bonds, 2);
+        let blk = &kernel.blocks[0];
+        let (a, i) = (section.area_m2(), section.inertia_m4());
+        let r = section.radius_m;
+        // Load scales at which each stress reaches its strength alone.
+        let f_axial = st * a;
+        let m_bend = st * i / r;
+        let m_tors = ss * 2.0 * i / r;
+        let f_shear = ss * 3.0 * a / 4.0;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let u = Uniform::new(-1.6, 1.6).unwrap();
+        let (mut agree, mut failed, mut skipped) = (0, 0, 0);
+        for case in 0..4000 {
+            let on = |c: usize| {
+                if case % 5 == 4 || case % 5 == c {
+                    1.0
+                } else {
+                    0.05
+                }
+            };
+            let mut lanes: [LocalLoads; BLOCK] = [LocalLoads::default(); BLOCK];
+            for l in lanes.iter_mut() {
+                let mut g = || u.sample(&mut rng);
+                *l = LocalLoads {
+                    axial_n: on(0) * f_axial * g() * 3.0,
+                    shear_n: [on(1) * f_shear * g(), on(1) * f_shear * g()],
+                    torsion_n_m: on(2) * m_tors * g(),
+                    bending_i_n_m: [on(3) * m_bend * g(), on(3) * m_bend * g()],
+                    bending_j_n_m: [on(3) * m_bend * g(), on(3) * m_bend * g()],
+                };
+            }
+            let pick = |f: &dyn Fn(&LocalLoads) -> f64| F64x::<BLOCK>(lanes.map(|l| f(&l)));
+            let ll = LoadsL {
+                axial_n: pick(&|l| l.axial_n),
+                shear_n: [pick(&|l| l.shear_n[0]), pick(&|l| l.shear_n[1])],
+                torsion_n_m: pick(&|l| l.torsion_n_m),
+                bending_i_n_m: [pick(&|l| l.bending_i_n_m[0]), pick(&|l| l.bending_i_n_m[1])],
+                bending_j_n_m: [pick(&|l| l.bending_j_n_m[0]), pick(&|l| l.bending_j_n_m[1])],
+            };
+            let mask = fails_l(&ll, blk, 0);
+            for (k, l) in lanes.iter().enumerate() {
+                let s = l.stresses(r);
+                let margin = [(s.compressive_pa, sc), (s.tensile_pa, st), (s.shear_pa, ss)]
+                    .iter()
+                    .map(|(v, lim)| ((v - lim) / lim).abs())
+                    .fold(f64::INFINITY, f64::min);
+                if margin < 1e-9 {
+                    skipped += 1;
+                    continue;
+                }
+                let want = fails(&s, sc, st, ss);
+                assert_eq!(
+                    MaskX::lane_set(mask, k),
+                    want,
+                    "case {case} lane {k}: {l:?} {s:?}"
+                );
+                agree += 1;
+                failed += want as usize;
+            }
+        }
+        assert!(
+            failed > 3000 && agree - failed > 3000,
+            "{failed} of {agree}"
+        );
+        assert!(skipped < 10, "{skipped} cases at the threshold");
+    }
+}

@@ -1,0 +1,274 @@
+//! Lane types for the bond kernel: the force law of [`super::bond`] is written once, generic
+//! over a [`Lane`] of `f64` values, and runs with `f64` itself (one bond: the public scalar
+//! functions) and with [`F64x`] (4 or 8 bonds side by side: the kernel of
+//! [`super::bond_kernel`]).
+//!
+//! Owns: the lane arithmetic. [`F64x`] is a plain array whose operations are loops over its
+//! lanes with `#[inline(always)]`: inlined into a function compiled for AVX2 or AVX-512, LLVM
+//! turns each loop into one vector instruction per register (the kernel checks this in its
+//! docs); in a baseline x86-64 build the same loops become SSE2 pairs. Every lane performs the
+//! same IEEE operations in the same order as the scalar code (no fused multiply-add: Rust never
+//! contracts `a * b + c`, and nothing here calls `mul_add`), so all lane widths and instruction
+//! sets give the same bits.
+
+// Index loops over the lanes on purpose: the form LLVM turns into one vector operation.
+#![allow(clippy::needless_range_loop)]
+
+use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
+
+/// A lane of `f64` values with IEEE arithmetic per lane, comparisons to masks and selects.
+pub trait Lane:
+    Copy
+    + Add<Output = Self>
+    + Sub<Output = Self>
+    + Mul<Output = Self>
+    + Div<Output = Self>
+    + Neg<Output = Self>
+{
+    /// One flag per lane.
+    type Mask: Copy
+        + BitAnd<Output = Self::Mask>
+        + BitOr<Output = Self::Mask>
+        + Not<Output = Self::Mask>;
+    /// Number of lanes.
+    const LANES: usize;
+    /// Every lane `v`.
+    fn splat(v: f64) -> Self;
+    /// Square root per lane (correctly rounded, as `f64::sqrt`).
+    fn sqrt(self) -> Self;
+    /// Absolute value per lane.
+    fn abs(self) -> Self;
+    /// `self < rhs` per lane (false where either is NaN).
+    fn lt(self, rhs: Self) -> Self::Mask;
+    /// `self > rhs` per lane (false where either is NaN).
+    fn gt(self, rhs: Self) -> Self::Mask;
+    /// Per lane: `a` where `m` is set, else `b`.
+    fn select(m: Self::Mask, a: Self, b: Self) -> Self;
+    /// True when any lane of `m` is set.
+    fn any(m: Self::Mask) -> bool;
+    /// Lane `k` of `m`.
+    fn mask_lane(m: Self::Mask, k: usize) -> bool;
+    /// Lane `k`.
+    fn lane(self, k: usize) -> f64;
+    /// Sets lane `k` to `v`.
+    fn set_lane(&mut self, k: usize, v: f64);
+}
+
+impl Lane for f64 {
+    type Mask = bool;
+    const LANES: usize = 1;
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        v
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        f64::sqrt(self)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        f64::abs(self)
+    }
+    #[inline(always)]
+    fn lt(self, rhs: Self) -> bool {
+        self < rhs
+    }
+    #[inline(always)]
+    fn gt(self, rhs: Self) -> bool {
+        self > rhs
+    }
+    #[inline(always)]
+    fn select(m: bool, a: Self, b: Self) -> Self {
+        if m {
+            a
+        } else {
+            b
+        }
+    }
+    #[inline(always)]
+    fn any(m: bool) -> bool {
+        m
+    }
+    #[inline(always)]
+    fn mask_lane(m: bool, _k: usize) -> bool {
+        m
+    }
+    #[inline(always)]
+    fn lane(self, _k: usize) -> f64 {
+        self
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, _k: usize, v: f64) {
+        *self = v;
+    }
+}
+
+/// `N` lanes of `f64`, one bond per lane.
+#[derive(Debug, Clone, Copy, PartialEq)]
+#[repr(C, align(64))]
+pub struct F64x<const N: usize>(pub [f64; N]);
+
+/// A mask of `N` lanes: all bits set (true) or clear (false) per lane, as the vector compare
+/// instructions produce it, so that selects become blends.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(C, align(64))]
+pub struct MaskX<const N: usize>(pub [u64; N]);
+
+macro_rules! lanewise {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl<const N: usize> $tr for F64x<N> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, rhs: Self) -> Self {
+                let mut out = [0.0; N];
+                for k in 0..N {
+                    out[k] = self.0[k] $op rhs.0[k];
+                }
+                F64x(out)
+            }
+        }
+    };
+}
+lanewise!(Add, add, +);
+lanewise!(Sub, sub, -);
+lanewise!(Mul, mul, *);
+lanewise!(Div, div, /);
+
+impl<const N: usize> Neg for F64x<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn neg(self) -> Self {
+        let mut out = [0.0; N];
+        for k in 0..N {
+            out[k] = -self.0[k];
+        }
+        F64x(out)
+    }
+}
+
+macro_rules! maskwise {
+    ($tr:ident, $f:ident, $op:tt) => {
+        impl<const N: usize> $tr for MaskX<N> {
+            type Output = Self;
+            #[inline(always)]
+            fn $f(self, rhs: Self) -> Self {
+                let mut out = [0; N];
+                for k in 0..N {
+                    out[k] = self.0[k] $op rhs.0[k];
+                }
+                MaskX(out)
+            }
+        }
+    };
+}
+maskwise!(BitAnd, bitand, &);
+maskwise!(BitOr, bitor, |);
+
+impl<const N: usize> Not for MaskX<N> {
+    type Output = Self;
+    #[inline(always)]
+    fn not(self) -> Self {
+        let mut out = [0; N];
+        for k in 0..N {
+            out[k] = !self.0[k];
+        }
+        MaskX(out)
+    }
+}
+
+impl<const N: usize> Lane for F64x<N> {
+    type Mask = MaskX<N>;
+    const LANES: usize = N;
+    #[inline(always)]
+    fn splat(v: f64) -> Self {
+        F64x([v; N])
+    }
+    #[inline(always)]
+    fn sqrt(self) -> Self {
+        let mut out = [0.0; N];
+        for k in 0..N {
+            out[k] = self.0[k].sqrt();
+        }
+        F64x(out)
+    }
+    #[inline(always)]
+    fn abs(self) -> Self {
+        let mut out = [0.0; N];
+        for k in 0..N {
+            out[k] = self.0[k].abs();
+        }
+        F64x(out)
+    }
+    #[inline(always)]
+    fn lt(self, rhs: Self) -> MaskX<N> {
+        let mut out = [0; N];
+        for k in 0..N {
+            out[k] = if self.0[k] < rhs.0[k] { u64::MAX } else { 0 };
+        }
+        MaskX(out)
+    }
+    #[inline(always)]
+    fn gt(self, rhs: Self) -> MaskX<N> {
+        rhs.lt(self)
+    }
+    #[inline(always)]
+    fn select(m: MaskX<N>, a: Self, b: Self) -> Self {
+        let mut out = [0.0; N];
+        for k in 0..N {
+            // Bitwise blend: the same bits as `if m { a } else { b }` for a full/empty mask.
+            out[k] = f64::from_bits((a.0[k].to_bits() & m.0[k]) | (b.0[k].to_bits() & !m.0[k]));
+        }
+        F64x(out)
+    }
+    #[inline(always)]
+    fn any(m: MaskX<N>) -> bool {
+        let mut acc = 0;
+        for k in 0..N {
+            acc |= m.0[k];
+        }
+        acc != 0
+    }
+    #[inline(always)]
+    fn mask_lane(m: MaskX<N>, k: usize) -> bool {
+        m.0[k] != 0
+    }
+    #[inline(always)]
+    fn lane(self, k: usize) -> f64 {
+        self.0[k]
+    }
+    #[inline(always)]
+    fn set_lane(&mut self, k: usize, v: f64) {
+        self.0[k] = v;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Each lane of the array type does what `f64` does, bit for bit, including the select
+    /// (a blend that picked the wrong operand or mixed bits would differ).
+    #[test]
+    fn lanes_match_scalar_bits() {
+        let a = F64x([1.5, -0.0, 3.0e-300, f64::NAN, 7.0, -2.5, 1e10, 0.1]);
+        let b = F64x([0.3, 2.0, -1.0, 1.0, 7.0, 4.0, -1e-10, 0.2]);
+        let m = a.lt(b);
+        let sel = F64x::select(m, a, b);
+        for k in 0..8 {
+            let (x, y) = (a.0[k], b.0[k]);
+            assert_eq!((a + b).0[k].to_bits(), (x + y).to_bits());
+            assert_eq!((a - b).0[k].to_bits(), (x - y).to_bits());
+            assert_eq!((a * b).0[k].to_bits(), (x * y).to_bits());
+            assert_eq!((a / b).0[k].to_bits(), (x / y).to_bits());
+            assert_eq!((-a).0[k].to_bits(), (-x).to_bits());
+            assert_eq!(a.abs().0[k].to_bits(), x.abs().to_bits());
+            assert_eq!(b.abs().sqrt().0[k].to_bits(), y.abs().sqrt().to_bits());
+            assert_eq!(F64x::mask_lane(m, k), x < y);
+            assert_eq!(F64x::mask_lane(a.gt(b), k), x > y);
+            let want = if x < y { x } else { y };
+            assert_eq!(sel.0[k].to_bits(), want.to_bits());
+        }
+        assert!(F64x::any(m));
+        assert!(!F64x::any(F64x::<4>::splat(1.0).lt(F64x::splat(1.0))));
+    }
+}
