@@ -35,10 +35,10 @@ use super::bond::{
 use super::bond_kernel_lane::{F64x, Lane, MaskX};
 
 /// Bonds per block of the cache (the widest lane).
-pub(crate) const BLOCK: usize = 8;
+pub const BLOCK: usize = 8;
 
 /// From this many bonds on, bonds and force sums run in parallel.
-pub(crate) const PARALLEL_MIN_BONDS: usize = 2048;
+pub const PARALLEL_MIN_BONDS: usize = 2048;
 
 /// Bonds per parallel work item (a multiple of [`BLOCK`]).
 const CHUNK_BONDS: usize = 1024;
@@ -114,9 +114,9 @@ struct BondBlock {
     shear_pa: [f64; BLOCK],
 }
 
-/// Derived cache of the bonds for the kernel (not state; see the module docs).
+/// The bond kernel with its derived cache of the bonds (not state; see the module docs).
 #[derive(Debug, Clone, Default)]
-pub(crate) struct BondKernel {
+pub struct BondKernel {
     n_bonds: usize,
     n_particles: usize,
     blocks: Vec<BondBlock>,
@@ -132,12 +132,12 @@ pub(crate) struct BondKernel {
 
 impl BondKernel {
     /// Forces a kernel path (`None`: the detected one).
-    pub(crate) fn set_path(&mut self, path: Option<KernelPath>) {
+    pub fn set_path(&mut self, path: Option<KernelPath>) {
         self.forced = path;
     }
 
     /// The path the kernel runs.
-    pub(crate) fn path(&self) -> KernelPath {
+    pub fn path(&self) -> KernelPath {
         self.forced.unwrap_or_else(detected)
     }
 
@@ -224,7 +224,7 @@ impl BondKernel {
 
     /// Adds the bond forces and moments of all intact bonds to `force_n` and `torque_n_m`
     /// and breaks the bonds that fail (SPEC.md section 2: first exceedance, for good).
-    pub(crate) fn accumulate(
+    pub fn accumulate(
         &mut self,
         bonds: &mut Bonds,
         position_m: &[Vector3<f64>],
@@ -408,12 +408,30 @@ fn run<const N: usize, S: Sink>(
             if !F64x::<N>::any(active) {
                 continue;
             }
+            // The lane outputs go through memory, lane-major: stores of whole lanes are what
+            // makes LLVM's SLP vectoriser build the law in vector registers (extracting the
+            // lanes one by one for the sums instead makes it pack across components).
             let (a, fails) = lanes::<N>(blk, off, state, active);
+            let mut out = LaneOut {
+                a: [
+                    a.force_on_j_n.x.0,
+                    a.force_on_j_n.y.0,
+                    a.force_on_j_n.z.0,
+                    a.moment_on_i_n_m.x.0,
+                    a.moment_on_i_n_m.y.0,
+                    a.moment_on_i_n_m.z.0,
+                    a.moment_on_j_n_m.x.0,
+                    a.moment_on_j_n_m.y.0,
+                    a.moment_on_j_n_m.z.0,
+                ],
+                fails: fails.0,
+            };
+            std::hint::black_box(&mut out);
             for k in 0..N {
                 if !MaskX::lane_set(active, k) {
                     continue;
                 }
-                if MaskX::lane_set(fails, k) {
+                if out.fails[k] != 0 {
                     // Breakage is permanent; a broken bond carries nothing from now on.
                     intact[base + k] = false;
                     continue;
@@ -422,21 +440,20 @@ fn run<const N: usize, S: Sink>(
                     base + k,
                     blk.i[off + k] as usize,
                     blk.j[off + k] as usize,
-                    [
-                        a.force_on_j_n.x.0[k],
-                        a.force_on_j_n.y.0[k],
-                        a.force_on_j_n.z.0[k],
-                        a.moment_on_i_n_m.x.0[k],
-                        a.moment_on_i_n_m.y.0[k],
-                        a.moment_on_i_n_m.z.0[k],
-                        a.moment_on_j_n_m.x.0[k],
-                        a.moment_on_j_n_m.y.0[k],
-                        a.moment_on_j_n_m.z.0[k],
-                    ],
+                    std::array::from_fn(|c| out.a[c][k]),
                 );
             }
         }
     }
+}
+
+/// The outputs of a lane group in memory, lane-major.
+#[repr(C, align(64))]
+struct LaneOut<const N: usize> {
+    /// Force on j, moment on i, moment on j (N, N m), each component a lane row.
+    a: [[f64; N]; 9],
+    /// Failure mask.
+    fails: [u64; N],
 }
 
 impl<const N: usize> MaskX<N> {

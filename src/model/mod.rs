@@ -2,7 +2,7 @@
 //! integration, and the [`World`] that owns the state. No FFI, no file I/O.
 
 pub mod bond;
-mod bond_kernel;
+pub mod bond_kernel;
 mod bond_kernel_lane;
 pub mod contact;
 mod error;
