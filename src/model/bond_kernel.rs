@@ -559,20 +559,27 @@ mod tests {
     /// failing bonds), and the two ends of bond 3 swapped (a chord opposite to the bond's
     /// frame: the half-turn alignment).
     fn disturbed(world: &World, seed: u64) -> (Bonds, Particles) {
+        disturbed_by(world, seed, 1.0)
+    }
+
+    /// [`disturbed`] with all amplitudes scaled by `scale` (and bond 3 swapped only at 1).
+    fn disturbed_by(world: &World, seed: u64, scale: f64) -> (Bonds, Particles) {
         let bonds = world.bonds().clone();
         let mut p = world.particles().clone();
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let u = Uniform::new(-1.0, 1.0).unwrap();
         for k in 0..p.len() {
-            let amp = if k % 7 == 0 { 0.4 } else { 0.02 };
+            let amp = scale * if k % 7 == 0 { 0.4 } else { 0.02 };
             let rot = Vector3::new(u.sample(&mut rng), u.sample(&mut rng), u.sample(&mut rng));
             p.orientation[k] = UnitQuaternion::from_scaled_axis(rot * amp);
             for c in 0..3 {
-                p.position_m[k][c] += 1e-5 * u.sample(&mut rng);
+                p.position_m[k][c] += scale * 1e-5 * u.sample(&mut rng);
             }
         }
-        let (i, j) = bonds.ends[3];
-        p.position_m.swap(i as usize, j as usize);
+        if scale == 1.0 {
+            let (i, j) = bonds.ends[3];
+            p.position_m.swap(i as usize, j as usize);
+        }
         (bonds, p)
     }
 
@@ -629,14 +636,31 @@ mod tests {
     }
 
     /// Runs the kernel on `path` and compares forces, torques and intact flags bit for bit
-    /// with the scalar reference. Returns the number of failed and of intact bonds.
-    fn compare(bonds: &Bonds, p: &Particles, path: KernelPath) -> (usize, usize) {
+    /// with the scalar reference. Returns the number of failed and of intact bonds. The
+    /// kernel first evaluates `warm_up` (a state where no bond fails), as in a run, so
+    /// that a bond breaking now has a stale non-zero entry in the parallel path's buffer.
+    fn compare(
+        bonds: &Bonds,
+        warm_up: &Particles,
+        p: &Particles,
+        path: KernelPath,
+    ) -> (usize, usize) {
         let (f_ref, t_ref, intact_ref) = scalar_reference(bonds, p);
         let mut b = bonds.clone();
         let mut f = vec![Vector3::zeros(); p.len()];
         let mut t = vec![Vector3::zeros(); p.len()];
         let mut kernel = BondKernel::default();
         kernel.set_path(Some(path));
+        kernel.accumulate(
+            &mut b,
+            &warm_up.position_m,
+            &warm_up.orientation,
+            &mut f,
+            &mut t,
+        );
+        assert_eq!(b.intact, bonds.intact, "no bond fails in the warm-up state");
+        f.fill(Vector3::zeros());
+        t.fill(Vector3::zeros());
         kernel.accumulate(&mut b, &p.position_m, &p.orientation, &mut f, &mut t);
         assert_eq!(b.intact, intact_ref, "{path:?}: intact flags");
         assert_eq!(bits(&f), bits(&f_ref), "{path:?}: forces");
@@ -677,8 +701,9 @@ mod tests {
         assert!(theta_max > 0.2, "largest bond rotation {theta_max} rad");
         let paths = KernelPath::supported();
         println!("kernel paths run on this CPU: {paths:?}");
+        let (_, mild) = disturbed_by(&world, 7, 0.01);
         for path in paths {
-            let (failed, intact) = compare(&bonds, &p, path);
+            let (failed, intact) = compare(&bonds, &mild, &p, path);
             assert!(
                 failed > 0 && intact > 100,
                 "{failed} failed, {intact} intact"
@@ -688,8 +713,8 @@ mod tests {
 
     /// The parallel path (above PARALLEL_MIN_BONDS: per-bond buffer, gather per particle
     /// over the CSR adjacency) on 2 threads gives the bits of the serial scalar sum.
-    /// Catches: a gather out of bond order, a wrong end in the CSR entry, a broken bond still
-    /// gathered, a chunk offset error.
+    /// Catches: a gather out of bond order, a wrong end in the CSR entry, a bond broken in
+    /// this step still gathered (its buffer entry is the last step's), a chunk offset error.
     #[test]
     fn parallel_gather_gives_the_serial_bits() {
         let params = Params::default();
@@ -697,12 +722,13 @@ mod tests {
         let world = World::new(&params, &s).unwrap();
         assert!(world.bonds().len() >= PARALLEL_MIN_BONDS + CHUNK_BONDS);
         let (bonds, p) = disturbed(&world, 11);
+        let (_, mild) = disturbed_by(&world, 11, 0.01);
         let pool = rayon::ThreadPoolBuilder::new()
             .num_threads(2)
             .build()
             .unwrap();
         pool.install(|| {
-            let (failed, intact) = compare(&bonds, &p, KernelPath::detect());
+            let (failed, intact) = compare(&bonds, &mild, &p, KernelPath::detect());
             assert!(
                 failed > 0 && intact > 1000,
                 "{failed} failed, {intact} intact"
