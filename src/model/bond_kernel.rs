@@ -18,11 +18,12 @@
 //! x86-64). Every lane does the same IEEE operations in the same order and nothing is fused
 //! (no FMA), so the three give the same bits (test `kernel_paths_give_the_same_bits`).
 //!
-//! Force sums: single-threaded, each bond's loads are added to its two particles in bond
-//! order as they are computed. Above [`PARALLEL_MIN_BONDS`] bonds, the bonds are evaluated in
-//! parallel into a per-bond buffer and each particle then gathers its bonds in bond order
-//! over the CSR adjacency: every particle sees the same sequence of additions as in the
-//! serial loop, so the bits do not depend on the number of threads (nor on the threshold).
+//! Force sums: single-threaded (below [`PARALLEL_MIN_BONDS`] bonds or in a pool of one
+//! thread), each bond's loads are added to its two particles in bond order as they are
+//! computed. Otherwise the bonds are evaluated in parallel into a per-bond buffer and each
+//! particle then gathers its bonds in bond order over the CSR adjacency: every particle sees
+//! the same sequence of additions as in the serial loop, so the bits do not depend on the
+//! number of threads (nor on the threshold).
 
 use multiversion::multiversion;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -242,7 +243,9 @@ impl BondKernel {
             orientation,
         };
         let intact = &mut bonds.intact;
-        if self.n_bonds < PARALLEL_MIN_BONDS {
+        // One thread: the serial sums (the same bits as the parallel gather, without its
+        // buffer).
+        if self.n_bonds < PARALLEL_MIN_BONDS || rayon::current_num_threads() == 1 {
             let mut sink = Accumulate {
                 force_n,
                 torque_n_m,
