@@ -15,6 +15,6 @@ pub use params::{ParamError, Params};
 pub use particles::Constraint;
 pub use platen::PlatenPath;
 pub use world::{
-    BondReport, ContactPartner, ContactReport, Observables, ParticleReport, World,
+    BondReport, ContactPartner, ContactReport, Observables, ParticleReport, PhaseTimes, World,
     HERTZ_OVERLAP_WARNING_FRACTION,
 };

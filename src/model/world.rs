@@ -2,6 +2,8 @@
 //! velocity Verlet (SPEC.md section 4). One entry point, [`World::advance`], moves the top
 //! platen along a [`PlatenPath`] and integrates exactly to the end of the span.
 
+use std::time::Instant;
+
 use nalgebra::{SymmetricEigen, UnitQuaternion, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -194,6 +196,44 @@ struct ParticleContact {
     radius_i_m: f64,
     /// Radius of particle j (m).
     radius_j_m: f64,
+}
+
+/// A phase of the time step, as [`World::profile_steps`] times them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Phase {
+    /// Velocity Verlet kicks and drift, the platen-held particles' motion.
+    Integration,
+    /// TBBM bond forces and their accumulation.
+    Bonds,
+    /// Particle-particle contacts, including the neighbour list.
+    Contacts,
+    /// Particle-platen contacts.
+    Platens,
+    /// Force reset, global damping, held particles' reactions.
+    Other,
+}
+
+/// Wall time per phase of the time step (s), summed over the steps of
+/// [`World::profile_steps`].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PhaseTimes {
+    /// Velocity Verlet kicks and drift, the platen-held particles' motion (s).
+    pub integration_s: f64,
+    /// TBBM bond forces and their accumulation (s).
+    pub bonds_s: f64,
+    /// Particle-particle contacts, including neighbour-list updates (s).
+    pub contacts_s: f64,
+    /// Particle-platen contacts (s).
+    pub platens_s: f64,
+    /// Force reset, global damping, held particles' reactions (s).
+    pub other_s: f64,
+}
+
+impl PhaseTimes {
+    /// The sum of all phases (s).
+    pub fn total_s(&self) -> f64 {
+        self.integration_s + self.bonds_s + self.contacts_s + self.platens_s + self.other_s
+    }
 }
 
 /// The whole simulation state. `Clone` and serde give FMU state snapshots.
@@ -588,9 +628,44 @@ impl World {
         Ok(())
     }
 
+    /// Runs `steps` time steps of the time step in use with the top platen moving down at
+    /// `platen_speed_m_s` from where it is, and returns the wall time spent in each phase.
+    /// For benchmarks (`benches/step.rs`): the same code path as [`Self::advance`], with a
+    /// clock read at each phase boundary (about 20 ns each, 6 per step).
+    pub fn profile_steps(&mut self, steps: u64, platen_speed_m_s: f64) -> PhaseTimes {
+        let mut times = PhaseTimes::default();
+        let h = self.dt_s;
+        let mut last = Instant::now();
+        let mut mark = |phase: Phase| {
+            let now = Instant::now();
+            let s = (now - last).as_secs_f64();
+            last = now;
+            match phase {
+                Phase::Integration => times.integration_s += s,
+                Phase::Bonds => times.bonds_s += s,
+                Phase::Contacts => times.contacts_s += s,
+                Phase::Platens => times.platens_s += s,
+                Phase::Other => times.other_s += s,
+            }
+        };
+        for _ in 0..steps {
+            let u = self.platens.displacement_m + platen_speed_m_s * h;
+            self.step_marked(h, u, platen_speed_m_s, &mut mark);
+            self.time_s += h;
+        }
+        times
+    }
+
     /// One velocity Verlet step of `h` seconds, ending with the platen at `u_m` moving at
     /// `v_m_s` (kick-drift, forces, kick).
     fn step(&mut self, h: f64, u_m: f64, v_m_s: f64) {
+        self.step_marked(h, u_m, v_m_s, &mut |_| {});
+    }
+
+    /// [`Self::step`], calling `mark` at the end of each phase (a no-op outside
+    /// [`Self::profile_steps`], inlined away).
+    #[inline(always)]
+    fn step_marked(&mut self, h: f64, u_m: f64, v_m_s: f64, mark: &mut impl FnMut(Phase)) {
         self.particles.kick_drift(h);
         self.platens.displacement_m = u_m;
         self.platens.velocity_m_s = v_m_s;
@@ -601,13 +676,21 @@ impl World {
                 p.velocity_m_s[i] = -Vector3::z() * v_m_s;
             }
         }
-        self.compute_forces(h);
+        mark(Phase::Integration);
+        self.compute_forces_marked(h, mark);
         self.particles.kick(h);
         self.steps += 1;
+        mark(Phase::Integration);
     }
 
     /// Forces and torques at the current positions; `h` advances the tangential histories.
     fn compute_forces(&mut self, h: f64) {
+        self.compute_forces_marked(h, &mut |_| {});
+    }
+
+    /// [`Self::compute_forces`], calling `mark` at the end of each phase.
+    #[inline(always)]
+    fn compute_forces_marked(&mut self, h: f64, mark: &mut impl FnMut(Phase)) {
         let g = self.params.gravity_m_s2;
         {
             let p = &mut self.particles;
@@ -616,9 +699,13 @@ impl World {
                 p.torque_n_m[i] = p.external_torque_n_m[i];
             }
         }
+        mark(Phase::Other);
         self.bond_forces();
+        mark(Phase::Bonds);
         self.contact_forces(h);
+        mark(Phase::Contacts);
         self.platen_forces(h);
+        mark(Phase::Platens);
         let p = &mut self.particles;
         let damping = self.params.global_damping_per_s;
         if damping > 0.0 {
@@ -639,6 +726,7 @@ impl World {
                 _ => {}
             }
         }
+        mark(Phase::Other);
     }
 
     /// TBBM bond forces: per-bond actions in parallel into a buffer, then accumulated in
