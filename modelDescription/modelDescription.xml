@@ -3,7 +3,7 @@
 <fmiModelDescription
   fmiVersion="2.0"
   modelName="AgglomerateCompression"
-  guid="{541e7c7a-4df3-ef73-a590-a53b857be610}"
+  guid="{971807df-8632-ad5f-e3b4-ef274d16c7f0}"
   description="DEM of a bonded agglomerate (rigid spheres, Timoshenko beam bonds, Hertz-Mindlin contacts) crushed between two flat platens"
   version="0.1.0"
   generationTool="agglomerate_fmu 0.1.0"
@@ -127,7 +127,7 @@
       <Real unit="Pa"/>
     </ScalarVariable>
     <!-- index 22 -->
-    <ScalarVariable name="structure" valueReference="201" causality="parameter" variability="fixed" initial="exact" description="Agglomerate: cubic_tetrahedral (91 particles), spherical_random (120 particles), doublet (2 particles), or a path to a CSV structure file (a relative path is looked up in the working directory first, then in the FMU resources folder)">
+    <ScalarVariable name="structure" valueReference="201" causality="parameter" variability="fixed" initial="exact" description="Agglomerate: cubic_tetrahedral (91 particles), spherical_random (120 particles), doublet (2 particles), diamond_block_N (the cube&apos;s diamond lattice with N = 1 ... 50 cells per edge, ((2N+1)^3+1)/2 + 4N^3 - 4 particles and 16N^3 bonds: diamond_block_2 is cubic_tetrahedral, diamond_block_16 has 34,349 particles), or a path to a CSV structure file (a relative path is looked up in the working directory first, then in the FMU resources folder)">
       <String start="cubic_tetrahedral"/>
     </ScalarVariable>
     <!-- index 23 -->

@@ -64,8 +64,14 @@ pub fn documentation_html() -> String {
     let _ = writeln!(
         h,
         "<p>The <code>structure</code> parameter selects a built-in agglomerate \
-         (<code>cubic_tetrahedral</code>, <code>spherical_random</code>, <code>doublet</code>) or \
-         a CSV structure file. The FMU's <code>resources/</code> folder holds the built-in \
+         (<code>cubic_tetrahedral</code>, <code>spherical_random</code>, <code>doublet</code>, \
+         <code>diamond_block_N</code>) or a CSV structure file. <code>diamond_block_N</code> is \
+         the cube's diamond lattice (nearest neighbours 4.25 mm apart, bonds along &lt;111&gt;, \
+         the corners without a neighbour removed) with N = 1 ... 50 unit cells per edge: \
+         ((2N+1)<sup>3</sup>+1)/2 + 4N<sup>3</sup> - 4 particles and 16N<sup>3</sup> bonds, so \
+         <code>diamond_block_2</code> is <code>cubic_tetrahedral</code>, \
+         <code>diamond_block_16</code> has 34,349 particles and <code>diamond_block_23</code> \
+         100,576 (about 1 kB of state per particle). The FMU's <code>resources/</code> folder holds the built-in \
          structures as CSV files to copy and a <code>README.txt</code> describing the \
          format.</p><p>Path parameters (<code>structure</code> files, \
          <code>vtk_output_dir</code>) follow one rule: an absolute path is used as given; a \

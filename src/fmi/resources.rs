@@ -46,7 +46,8 @@ pub fn readme() -> String {
      ===========================================\n\
      \n\
      The parameter `structure` is one of the built-in names (cubic_tetrahedral,\n\
-     spherical_random, doublet) or the path of a CSV structure file. Relative paths are\n\
+     spherical_random, doublet, diamond_block_N: the cube's lattice with N = 1 ... 50\n\
+     cells per edge) or the path of a CSV structure file. Relative paths are\n\
      resolved against this resources/ folder; absolute paths are used as they are.\n\
      \n\
      The .csv files in this folder are the built-in structures with the default parameters,\n\

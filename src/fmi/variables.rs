@@ -531,7 +531,10 @@ pub static VARIABLES: &[Variable] = &[
         initial: Some(Initial::Exact),
         unit: None,
         description: "Agglomerate: cubic_tetrahedral (91 particles), spherical_random (120 particles), \
-                      doublet (2 particles), or a path to a CSV structure file (a relative path is \
+                      doublet (2 particles), diamond_block_N (the cube's diamond lattice with N = 1 \
+                      ... 50 cells per edge, ((2N+1)^3+1)/2 + 4N^3 - 4 particles and 16N^3 bonds: \
+                      diamond_block_2 is cubic_tetrahedral, diamond_block_16 has 34,349 \
+                      particles), or a path to a CSV structure file (a relative path is \
                       looked up in the working directory first, then in the FMU resources folder)",
         binding: Binding::Structure,
     },

@@ -1,5 +1,6 @@
 //! Agglomerate structures: the built-in generators (`doublet`, `cubic_tetrahedral`,
-//! `spherical_random`) and the CSV structure file loader (SPEC.md section 7).
+//! `spherical_random`, `diamond_block_N`) and the CSV structure file loader (SPEC.md
+//! section 7).
 //!
 //! Owns: particle centres and radii before the simulation starts, and an optional explicit
 //! bond list. Does not create bonds' mechanical state (that is [`crate::model::World`]'s job).
@@ -15,7 +16,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-pub use cubic::{cubic_tetrahedral, diamond_block};
+pub use cubic::{cubic_tetrahedral, diamond_block, CUBIC_NEAREST_NEIGHBOUR_M};
 pub use file::{parse_structure_csv, write_structure_csv};
 pub use spherical::spherical_random;
 
@@ -28,8 +29,16 @@ pub const SPHERICAL_CONTACT_RADIUS_M: f64 = 2.28e-3;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum StructureError {
     /// Not a built-in name and not a readable file.
-    #[error("unknown structure `{0}`: expected cubic_tetrahedral, spherical_random, doublet or a path to a .csv file")]
+    #[error("unknown structure `{0}`: expected cubic_tetrahedral, spherical_random, doublet, diamond_block_N (N = 1 ... {MAX_DIAMOND_BLOCK_CELLS}) or a path to a .csv file")]
     UnknownName(String),
+    /// `diamond_block_N` with an N that is not a whole number in 1 ..= [`MAX_DIAMOND_BLOCK_CELLS`].
+    #[error("structure `{name}`: the number of lattice cells per edge must be a whole number from 1 to {MAX_DIAMOND_BLOCK_CELLS} ({MAX_DIAMOND_BLOCK_CELLS} gives about 10^6 particles, 1 kB each), not `{cells}`")]
+    BadBlockSize {
+        /// The name as given.
+        name: String,
+        /// What follows `diamond_block_`.
+        cells: String,
+    },
     /// The structure file could not be read.
     #[error("cannot read structure file {path}: {message}")]
     Io {
@@ -127,6 +136,9 @@ pub enum StructureKind {
     CubicTetrahedral,
     /// 120 particles, random dense packing spread to a 0.25 mm mean gap.
     SphericalRandom,
+    /// `diamond_block_N`: the cube's diamond lattice with N cells per edge (N = 2 is
+    /// `cubic_tetrahedral`), about 8 N^3 particles.
+    DiamondBlock(usize),
     /// A CSV structure file.
     File(PathBuf),
 }
@@ -139,6 +151,21 @@ impl StructureKind {
             "doublet" => Ok(Self::Doublet),
             "cubic_tetrahedral" | "" => Ok(Self::CubicTetrahedral),
             "spherical_random" => Ok(Self::SphericalRandom),
+            other if other.starts_with(DIAMOND_BLOCK_PREFIX) => {
+                let cells = &other[DIAMOND_BLOCK_PREFIX.len()..];
+                match cells.parse::<usize>() {
+                    // Only the canonical decimal form (no sign, no leading zeros).
+                    Ok(n)
+                        if (1..=MAX_DIAMOND_BLOCK_CELLS).contains(&n) && cells == n.to_string() =>
+                    {
+                        Ok(Self::DiamondBlock(n))
+                    }
+                    _ => Err(StructureError::BadBlockSize {
+                        name: other.to_string(),
+                        cells: cells.to_string(),
+                    }),
+                }
+            }
             other => {
                 let path = PathBuf::from(other);
                 let looks_like_path =
@@ -163,6 +190,9 @@ impl StructureKind {
             Self::Doublet => doublet(params.particle_radius_m, params.doublet_gap_m),
             Self::CubicTetrahedral => cubic_tetrahedral(params.particle_radius_m),
             Self::SphericalRandom => spherical_random(params.particle_radius_m, params.seed)?,
+            Self::DiamondBlock(cells) => {
+                diamond_block(*cells, CUBIC_NEAREST_NEIGHBOUR_M, params.particle_radius_m)
+            }
             Self::File(path) => {
                 let text = std::fs::read(path).map_err(|e| StructureError::Io {
                     path: path.display().to_string(),
@@ -203,6 +233,13 @@ impl StructureKind {
         Ok(s)
     }
 }
+
+/// Name prefix of the built-in diamond lattice blocks, `diamond_block_N`.
+pub const DIAMOND_BLOCK_PREFIX: &str = "diamond_block_";
+
+/// Largest N of `diamond_block_N`: 8 N^3 + 6 N^2 + ... = 1,015,... particles at N = 50
+/// (about 1 kB of state each, so 1 GB), the upper end of the sizes the model is meant for.
+pub const MAX_DIAMOND_BLOCK_CELLS: usize = 50;
 
 /// Two particles of radius `radius_m` on the z axis with surface gap `gap_m`, centred on 0.
 pub fn doublet(radius_m: f64, gap_m: f64) -> Structure {
@@ -499,6 +536,75 @@ mod tests {
             StructureKind::parse("a.csv", Some(Path::new("/r"))).unwrap(),
             StructureKind::File(PathBuf::from("/r/a.csv"))
         );
+    }
+
+    /// `diamond_block_2` is `cubic_tetrahedral` itself: the same particles (bit for bit),
+    /// radii and bonds, 91 and 128 (SPEC.md section 7).
+    #[test]
+    fn diamond_block_2_is_the_cube() {
+        let p = StructureParams {
+            particle_radius_m: 2e-3,
+            doublet_gap_m: 0.25e-3,
+            seed: 1,
+        };
+        let kind = StructureKind::parse("diamond_block_2", None).unwrap();
+        assert_eq!(kind, StructureKind::DiamondBlock(2));
+        let block = kind.build(p).unwrap();
+        let cube = StructureKind::CubicTetrahedral.build(p).unwrap();
+        assert_eq!(block, cube);
+        let bonds = block.bond_pairs(0.0).unwrap();
+        assert_eq!(bonds, cube.bond_pairs(0.0).unwrap());
+        assert_eq!((block.len(), bonds.len()), (91, 128));
+    }
+
+    /// Counts by hand from the lattice rule, for N cells per edge (coordinates in units of
+    /// a/2): FCC sites (i, j, k) in 0..=2N with an even sum, ((2N+1)^3 + 1) / 2 of them; the
+    /// shifted sites (i, j, k) + 1/2 with (i, j, k) in 0..2N and an even sum, 4 N^3; minus
+    /// the 4 corners (2N, 0, 0), (0, 2N, 0), (0, 0, 2N) and (2N, 2N, 2N), which have no shifted
+    /// neighbour. Every shifted site has its 4 FCC neighbours inside the block and bonds join
+    /// only shifted and FCC sites: 16 N^3 bonds, each 4.25 mm long. N = 2: 91 and 128;
+    /// N = 16: 34,349 and 65,536.
+    #[test]
+    fn diamond_block_counts_follow_the_lattice_rule() {
+        for n in [1usize, 3, 5] {
+            let s = StructureKind::parse(&format!("diamond_block_{n}"), None)
+                .unwrap()
+                .build(StructureParams {
+                    particle_radius_m: 2e-3,
+                    doublet_gap_m: 0.25e-3,
+                    seed: 1,
+                })
+                .unwrap();
+            // ((2N+1)^3 + 1) / 2, (2N+1)^3 being odd.
+            let fcc = (2 * n + 1).pow(3).div_ceil(2);
+            assert_eq!(s.len(), fcc + 4 * n.pow(3) - 4, "N = {n}");
+            assert_eq!(s.name, format!("diamond_block_{n}"));
+            let bonds = s.bond_pairs(0.0).unwrap();
+            assert_eq!(bonds.len(), 16 * n.pow(3), "N = {n}");
+            for (i, j) in bonds {
+                let d = (s.centres_m[j] - s.centres_m[i]).norm();
+                assert!((d - 4.25e-3).abs() < 1e-12, "N = {n}: bond length {d}");
+            }
+        }
+    }
+
+    /// N outside 1 ..= 50 or not a plain whole number is refused with the size error.
+    #[test]
+    fn diamond_block_size_is_validated() {
+        assert_eq!(
+            StructureKind::parse("diamond_block_50", None).unwrap(),
+            StructureKind::DiamondBlock(50)
+        );
+        for bad in ["0", "51", "1000000", "x", "", "-3", "+3", "03", "2.5"] {
+            let name = format!("diamond_block_{bad}");
+            match StructureKind::parse(&name, None) {
+                Err(e @ StructureError::BadBlockSize { .. }) => {
+                    let msg = e.to_string();
+                    assert!(msg.contains("from 1 to 50") && msg.contains(&name), "{msg}");
+                }
+                other => panic!("{name}: {other:?}"),
+            }
+        }
     }
 
     fn block(centres: &[[f64; 3]], bonds: Option<Vec<(usize, usize)>>) -> Structure {

@@ -11,7 +11,7 @@ the top platen moves down at constant speed from 0 to the final displacement.
 
 Options:
   --fmu PATH                 the .fmu to import [default: target/fmu/AgglomerateCompression.fmu]
-  --structure NAME           cubic_tetrahedral, spherical_random, doublet or a structure file
+  --structure NAME           cubic_tetrahedral, spherical_random, doublet, diamond_block_N or a structure file
                              (relative paths resolve against the FMU's resources/)
                              [default: the FMU's start value, cubic_tetrahedral]
   --final-displacement M     final platen displacement (m) [default: 1e-3]
