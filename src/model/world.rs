@@ -589,10 +589,12 @@ impl World {
         let n = ((duration_s / self.dt_s) * (1.0 - 1e-12)).ceil().max(1.0) as u64;
         let h = duration_s / n as f64;
         let t0 = self.time_s;
+        // Masses, inertias and constraints may have changed since the last call.
+        self.particles.refresh_motion_factors();
         for k in 1..=n {
             let tau = if k == n { duration_s } else { k as f64 * h };
             let (u, v) = path.at(u0, tau, duration_s);
-            self.step(h, u, v);
+            self.step(h, u, v, k == 1, k == n);
             self.time_s = t0 + tau;
         }
         self.check_finite()
@@ -648,25 +650,39 @@ impl World {
                 Phase::Other => times.other_s += s,
             }
         };
-        for _ in 0..steps {
+        self.particles.refresh_motion_factors();
+        for k in 0..steps {
             let u = self.platens.displacement_m + platen_speed_m_s * h;
-            self.step_marked(h, u, platen_speed_m_s, &mut mark);
+            self.step_marked(h, u, platen_speed_m_s, k == 0, k + 1 == steps, &mut mark);
             self.time_s += h;
         }
         times
     }
 
     /// One velocity Verlet step of `h` seconds, ending with the platen at `u_m` moving at
-    /// `v_m_s` (kick-drift, forces, kick).
-    fn step(&mut self, h: f64, u_m: f64, v_m_s: f64) {
-        self.step_marked(h, u_m, v_m_s, &mut |_| {});
+    /// `v_m_s`: kick-drift, forces, kick. In a run of steps of the same `h`, the closing half
+    /// kick of one step and the opening half kick and drift of the next are one pass: the
+    /// `first` step of a run opens with the half kick and drift, the `last` one closes with
+    /// the half kick, every other step ends with the full kick and the next drift.
+    fn step(&mut self, h: f64, u_m: f64, v_m_s: f64, first: bool, last: bool) {
+        self.step_marked(h, u_m, v_m_s, first, last, &mut |_| {});
     }
 
     /// [`Self::step`], calling `mark` at the end of each phase (a no-op outside
     /// [`Self::profile_steps`], inlined away).
     #[inline(always)]
-    fn step_marked(&mut self, h: f64, u_m: f64, v_m_s: f64, mark: &mut impl FnMut(Phase)) {
-        self.particles.kick_drift(h);
+    fn step_marked(
+        &mut self,
+        h: f64,
+        u_m: f64,
+        v_m_s: f64,
+        first: bool,
+        last: bool,
+        mark: &mut impl FnMut(Phase),
+    ) {
+        if first {
+            self.particles.kick_drift(h);
+        }
         self.platens.displacement_m = u_m;
         self.platens.velocity_m_s = v_m_s;
         let p = &mut self.particles;
@@ -678,7 +694,11 @@ impl World {
         }
         mark(Phase::Integration);
         self.compute_forces_marked(h, mark);
-        self.particles.kick(h);
+        if last {
+            self.particles.kick(h);
+        } else {
+            self.particles.full_kick_drift(h);
+        }
         self.steps += 1;
         mark(Phase::Integration);
     }
