@@ -3,7 +3,9 @@
 //! - 4 instances with different structures on 4 threads at once give, at every
 //!   communication point, bitwise the outputs of 4 single runs;
 //! - a structure big enough for the parallel bond loop (>= 2048 bonds) gives bitwise
-//!   identical outputs with `threads` = 1, 2 and 0 (one thread per core).
+//!   identical outputs with `threads` = 1, 2 and 0 (one thread per core);
+//! - `diamond_block_13` with touching particles, big enough for every parallel path
+//!   (contacts, platens, integration, force reset, neighbour list), likewise with 1 and 2.
 
 mod fmi_common;
 
@@ -93,4 +95,70 @@ fn bitwise_identical_with_one_and_two_threads() {
     assert_eq!(run("2"), one, "threads = 2 differs from threads = 1");
     assert_eq!(run("0"), one, "the global pool differs from threads = 1");
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Every parallel path at once: `diamond_block_13` (by name: 18,626 particles, 35,152
+/// bonds) with radius 2.125 mm, so that neighbours touch (gap 0) and the compression makes
+/// particle-particle contacts (about 31,000 after 5 um). Its sizes exceed every threshold:
+/// at least 16,384 particles (force reset; integration and neighbour list from 4,096),
+/// 8,192 neighbour pairs and 512 platen candidates (the top and bottom lattice layers). The
+/// outputs at every communication point must be bitwise the same on 1 and 2 threads; a
+/// World run of the same schedule shows that touching pair and platen contacts occur.
+#[test]
+fn every_parallel_path_is_thread_invariant() {
+    use agglomerate_fmu::model::{ContactPartner, Params, PlatenPath, World};
+    use agglomerate_fmu::structure::StructureKind;
+    const H: f64 = 0.25e-3;
+    const STEPS: usize = 2;
+    let radius = "2.125e-3";
+    let run = |threads: &str| {
+        let fmu = Fmu::initialized(&[
+            ("structure", "diamond_block_13"),
+            ("particle_radius", radius),
+            ("threads", threads),
+        ]);
+        let mut out = vec![fmu.outputs()];
+        for _ in 0..STEPS {
+            fmu.ramp(1, H, SPEED_M_S);
+            out.push(fmu.outputs());
+        }
+        out
+    };
+    let one = run("1");
+    assert_eq!(one[0].1[0], 35_152, "intact bonds at the start");
+    let reaction = f64::from_bits(one.last().unwrap().0[0]);
+    assert!(reaction > 0.0 && reaction.is_finite(), "{reaction}");
+    assert_eq!(run("2"), one, "threads = 2 differs from threads = 1");
+
+    let params = Params {
+        particle_radius_m: 2.125e-3,
+        ..Params::default()
+    };
+    let structure = StructureKind::parse("diamond_block_13", None)
+        .unwrap()
+        .build(&params)
+        .unwrap();
+    assert_eq!(structure.len(), 18_626);
+    let mut world = World::new(&params, &structure).unwrap();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(2)
+        .build()
+        .unwrap();
+    for k in 1..=STEPS {
+        let u = SPEED_M_S * H * k as f64;
+        pool.install(|| world.advance(H, &PlatenPath::LinearTo { displacement_m: u }))
+            .unwrap();
+    }
+    let contacts = world.contact_reports();
+    let pairs = contacts
+        .iter()
+        .filter(|c| matches!(c.partner, ContactPartner::Particle(_)))
+        .count();
+    let platen = contacts.len() - pairs;
+    let candidates = world.platens().candidates.len();
+    assert!(
+        pairs > 0 && platen > 0 && candidates >= 512,
+        "{pairs} pair and {platen} platen contacts, {candidates} platen candidates"
+    );
+    eprintln!("{pairs} touching pairs, {platen} platen contacts, {candidates} candidates");
 }

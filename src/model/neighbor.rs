@@ -5,7 +5,12 @@
 //! Owns: candidate pairs and their contact history. Does not compute forces.
 
 use nalgebra::Vector3;
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
+
+/// Particles from which on the staleness check and the rebuild run in parallel (the result
+/// is the same set of pairs, sorted, for any thread count).
+pub const PARALLEL_PARTICLES: usize = 4096;
 
 /// Candidate pairs (i < j, sorted) within r_i + r_j + skin, with contact history.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -38,11 +43,13 @@ impl NeighborList {
     /// Returns whether it rebuilt.
     pub fn update(&mut self, positions: &[Vector3<f64>], radii: &[f64]) -> bool {
         let limit2 = (0.5 * self.skin_m).powi(2);
+        let moved = |(p, r): (&Vector3<f64>, &Vector3<f64>)| (p - r).norm_squared() > limit2;
         let stale = self.reference_m.len() != positions.len()
-            || positions
-                .iter()
-                .zip(&self.reference_m)
-                .any(|(p, r)| (p - r).norm_squared() > limit2);
+            || if positions.len() >= PARALLEL_PARTICLES {
+                positions.par_iter().zip(&self.reference_m).any(moved)
+            } else {
+                positions.iter().zip(&self.reference_m).any(moved)
+            };
         if stale {
             self.rebuild(positions, radii);
         }
@@ -104,8 +111,9 @@ impl NeighborList {
             sorted[fill[c]] = i as u32;
             fill[c] += 1;
         }
-        let mut pairs = Vec::with_capacity(self.pairs.len().max(4 * n));
-        for i in 0..n {
+        // The candidates j > i of particle i in the 27 cells around it, tested on squared
+        // distances.
+        let visit = |i: usize, pairs: &mut Vec<(u32, u32)>| {
             let ci = cell_of(&positions[i]);
             for dz in -1i64..=1 {
                 for dy in -1i64..=1 {
@@ -134,8 +142,31 @@ impl NeighborList {
                     }
                 }
             }
-        }
-        pairs.sort_unstable();
+        };
+        let pairs = if n >= PARALLEL_PARTICLES {
+            let mut pairs: Vec<(u32, u32)> = (0..n)
+                .into_par_iter()
+                .with_min_len(1024)
+                .fold(Vec::new, |mut v, i| {
+                    visit(i, &mut v);
+                    v
+                })
+                .reduce(Vec::new, |mut a, mut b| {
+                    a.append(&mut b);
+                    a
+                });
+            pairs.par_sort_unstable();
+            pairs
+        } else {
+            let mut pairs = Vec::with_capacity(self.pairs.len().max(4 * n));
+            for i in 0..n {
+                visit(i, &mut pairs);
+            }
+            pairs.sort_unstable();
+            pairs
+        };
+        // Pairs are unique (each found once, from its lower index): the sorted list is the
+        // same for any thread count.
         // Merge the old history into the new list (both sorted).
         let mut history = vec![Vector3::zeros(); pairs.len()];
         let mut k = 0;

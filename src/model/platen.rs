@@ -104,6 +104,16 @@ pub struct Platens {
     /// Force of the particles on the bottom platen, -z = compression, reported positive in
     /// compression (N).
     pub bottom_reaction_n: f64,
+    /// The particles that can touch a platen until the next refresh, ascending
+    /// ([`Self::refresh_candidates`]); derived, not state.
+    #[serde(skip)]
+    pub candidates: Vec<u32>,
+    /// Top platen surface z at the last refresh (m).
+    #[serde(skip)]
+    candidates_top_z_m: f64,
+    /// The particle count of the last refresh; 0 = never refreshed (a new or restored state).
+    #[serde(skip)]
+    candidates_for: usize,
 }
 
 impl Platens {
@@ -129,7 +139,57 @@ impl Platens {
             top_history_m: vec![Vector3::zeros(); positions.len()],
             top_reaction_n: 0.0,
             bottom_reaction_n: 0.0,
+            candidates: Vec::new(),
+            candidates_top_z_m: f64::NAN,
+            candidates_for: 0,
         }
+    }
+
+    /// Refreshes [`Self::candidates`], the particles that can touch a platen, when `force`
+    /// is set (the neighbour list was rebuilt), when they were never built for this particle
+    /// count, or when the top platen has come down by more than `reach_m` since the last
+    /// refresh. The caller guarantees that no particle moves by more than `reach_m` between
+    /// two forced refreshes (the neighbour list's skin: it is rebuilt when a particle moved
+    /// half of it). A particle is a candidate when its gap to the bottom platen is below
+    /// 1.5 reach (it moves at most one reach) or to the top one below 2.5 reach (it moves up
+    /// to one reach, the platen down by up to one more); half a reach to spare. Histories of
+    /// particles that stop being candidates are reset (they cannot be touching).
+    pub fn refresh_candidates(
+        &mut self,
+        positions: &[Vector3<f64>],
+        radii: &[f64],
+        reach_m: f64,
+        force: bool,
+    ) {
+        let top_z = self.top_z_m();
+        let stale = force
+            || self.candidates_for != positions.len()
+            || self.candidates_top_z_m - top_z > reach_m;
+        if !stale {
+            return;
+        }
+        let old = std::mem::take(&mut self.candidates);
+        let (bottom_z, bottom_reach, top_reach) = (self.bottom_z_m, 1.5 * reach_m, 2.5 * reach_m);
+        self.candidates
+            .extend((0..positions.len() as u32).filter(|&i| {
+                let (z, r) = (positions[i as usize].z, radii[i as usize]);
+                (z - r) - bottom_z < bottom_reach || top_z - (z + r) < top_reach
+            }));
+        // Old candidates not in the new list (both ascending) leave with zero histories.
+        let mut k = 0;
+        for &i in &old {
+            while k < self.candidates.len() && self.candidates[k] < i {
+                k += 1;
+            }
+            if (k == self.candidates.len() || self.candidates[k] != i)
+                && (i as usize) < self.bottom_history_m.len()
+            {
+                self.bottom_history_m[i as usize] = Vector3::zeros();
+                self.top_history_m[i as usize] = Vector3::zeros();
+            }
+        }
+        self.candidates_top_z_m = top_z;
+        self.candidates_for = positions.len();
     }
 
     /// z of the top platen surface now (m).
@@ -141,6 +201,47 @@ impl Platens {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Candidates: the particles within 1.5 reach of the bottom platen or 2.5 reach of the
+    /// top one; kept while the top platen comes down by at most one reach, refreshed after
+    /// (catches a list never refreshed for the moving platen, or one without margin); a
+    /// particle that leaves the list leaves with zero histories.
+    #[test]
+    fn platen_candidates_follow_the_platen_and_reset_leavers() {
+        let r = 1.0;
+        // Bottom particle touching the bottom platen (z - r = 0), middle one at z = 10,
+        // top one touching the top platen (z + r = 20).
+        let mut pos = vec![
+            Vector3::new(0.0, 0.0, 1.0),
+            Vector3::new(0.0, 0.0, 10.0),
+            Vector3::new(0.0, 0.0, 19.0),
+        ];
+        let radii = vec![r; 3];
+        let mut p = Platens::touching(&pos, &radii);
+        let reach = 0.1;
+        p.refresh_candidates(&pos, &radii, reach, false);
+        assert_eq!(p.candidates, vec![0, 2]);
+        // The middle particle brought to a gap of 0.11 below the platen at u = 0.09: the
+        // platen has come down by 0.09 <= reach, nothing forces a refresh, the list stays.
+        p.displacement_m = 0.09;
+        pos[1].z = 18.8;
+        p.refresh_candidates(&pos, &radii, reach, false);
+        assert_eq!(p.candidates, vec![0, 2]);
+        // At u = 0.11 the platen has come down by more than one reach: refreshed, and the
+        // middle particle (gap 19.89 - 19.8 = 0.09 < 2.5 reach) is in.
+        p.displacement_m = 0.11;
+        p.refresh_candidates(&pos, &radii, reach, false);
+        assert_eq!(p.candidates, vec![0, 1, 2]);
+        // The bottom particle lifted to a gap of 0.2 (>= 1.5 reach = 0.15) leaves at the
+        // next forced refresh (a neighbour-list rebuild), with its histories reset.
+        p.bottom_history_m[0] = Vector3::new(1e-6, 0.0, 0.0);
+        p.top_history_m[0] = Vector3::new(0.0, 2e-6, 0.0);
+        pos[0].z = 1.2;
+        p.refresh_candidates(&pos, &radii, reach, true);
+        assert_eq!(p.candidates, vec![1, 2]);
+        assert_eq!(p.bottom_history_m[0], Vector3::zeros());
+        assert_eq!(p.top_history_m[0], Vector3::zeros());
+    }
 
     #[test]
     fn linear_path_reaches_target() {

@@ -256,6 +256,12 @@ pub struct World {
     /// Scratch buffer of per-bond actions (not state).
     #[serde(skip)]
     actions: Vec<BondAction>,
+    /// Scratch buffer of per-pair contact contributions (not state).
+    #[serde(skip)]
+    pair_forces: Vec<PairForce>,
+    /// Scratch buffer of per-candidate platen contributions (not state).
+    #[serde(skip)]
+    platen_contacts: Vec<PlatenForce>,
     /// Warnings for the user (structure checks at build, contact-range checks while
     /// stepping), drained by [`World::take_warnings`]; not state.
     #[serde(skip)]
@@ -427,6 +433,8 @@ impl World {
             steps: 0,
             overlap_warned: false,
             actions: Vec::new(),
+            pair_forces: Vec::new(),
+            platen_contacts: Vec::new(),
             warnings,
         };
         world.compute_forces(0.0);
@@ -714,17 +722,40 @@ impl World {
         let g = self.params.gravity_m_s2;
         {
             let p = &mut self.particles;
-            for i in 0..p.len() {
-                p.force_n[i] = p.external_force_n[i] - Vector3::z() * (g * p.mass_kg[i]);
-                p.torque_n_m[i] = p.external_torque_n_m[i];
+            let reset = |(f, t, fe, te, m): ResetChunk| {
+                for k in 0..f.len() {
+                    f[k] = fe[k] - Vector3::z() * (g * m[k]);
+                    t[k] = te[k];
+                }
+            };
+            let parts = (
+                &mut p.force_n[..],
+                &mut p.torque_n_m[..],
+                &p.external_force_n[..],
+                &p.external_torque_n_m[..],
+                &p.mass_kg[..],
+            );
+            if parts.0.len() >= 2 * RESET_CHUNK {
+                let (f, t, fe, te, m) = parts;
+                (
+                    f.par_chunks_mut(RESET_CHUNK),
+                    t.par_chunks_mut(RESET_CHUNK),
+                    fe.par_chunks(RESET_CHUNK),
+                    te.par_chunks(RESET_CHUNK),
+                    m.par_chunks(RESET_CHUNK),
+                )
+                    .into_par_iter()
+                    .for_each(reset);
+            } else {
+                reset(parts);
             }
         }
         mark(Phase::Other);
         self.bond_forces();
         mark(Phase::Bonds);
-        self.contact_forces(h);
+        let rebuilt = self.contact_forces(h);
         mark(Phase::Contacts);
-        self.platen_forces(h);
+        self.platen_forces(h, rebuilt);
         mark(Phase::Platens);
         let p = &mut self.particles;
         let damping = self.params.global_damping_per_s;
@@ -842,120 +873,177 @@ impl World {
         }
     }
 
-    /// Effective mass of a pair: constrained particles count as infinitely heavy.
-    fn effective_mass(&self, i: usize, j: usize) -> f64 {
-        let m = |k: usize| {
-            if self.particles.constraint[k] == Constraint::Free {
-                self.particles.mass_kg[k]
-            } else {
-                f64::INFINITY
-            }
-        };
-        let (mi, mj) = (m(i), m(j));
-        if mi.is_infinite() && mj.is_infinite() {
-            harmonic(self.particles.mass_kg[i], self.particles.mass_kg[j])
-        } else {
-            harmonic(mi, mj)
-        }
-    }
-
     /// The Hertz-Mindlin contact of particles i and j (SPEC.md section 3) at the current
     /// positions and velocities, or `None` when their spheres do not overlap: the contact
     /// constants, the overlap, the normal from i to j and the relative velocities of j
     /// against i at the contact point. One definition for the force loop and the reports.
     fn particle_contact(&self, i: usize, j: usize) -> Option<ParticleContact> {
-        let mat = &self.materials;
-        let p = &self.particles;
-        let d = p.position_m[j] - p.position_m[i];
-        let dist = d.norm();
-        let (ri, rj) = (p.radius_m[i], p.radius_m[j]);
-        let overlap = ri + rj - dist;
-        if overlap <= 0.0 || dist == 0.0 {
-            return None;
-        }
-        let n = d / dist;
-        let v_rel = (p.velocity_m_s[j] + p.angular_velocity_rad_s[j].cross(&(-n * rj)))
-            - (p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(n * ri)));
-        let w_rel = p.angular_velocity_rad_s[j] - p.angular_velocity_rad_s[i];
-        let pair = ContactPair {
-            e_star_pa: mat.pp_e_star_pa,
-            g_star_pa: mat.pp_g_star_pa,
-            r_star_m: harmonic(ri, rj),
-            m_star_kg: self.effective_mass(i, j),
-            beta: mat.pp_beta,
-            friction: self.params.particle_friction,
-            rolling_friction: self.params.rolling_friction,
-        };
-        Some(ParticleContact {
-            pair,
-            overlap_m: overlap,
-            normal: n,
-            v_rel_m_s: v_rel,
-            w_rel_rad_s: w_rel,
-            radius_i_m: ri,
-            radius_j_m: rj,
-        })
+        particle_contact(&self.particles, &self.materials, &self.params, i, j)
     }
 
     /// The Hertz-Mindlin constants of particle i against a platen (R* = r_i, m* = m_i: the
     /// platen is flat and kinematic).
     fn platen_contact_pair(&self, i: usize) -> ContactPair {
-        let mat = &self.materials;
-        let p = &self.particles;
-        ContactPair {
-            e_star_pa: mat.pl_e_star_pa,
-            g_star_pa: mat.pl_g_star_pa,
-            r_star_m: p.radius_m[i],
-            m_star_kg: p.mass_kg[i],
-            beta: mat.pl_beta,
-            friction: self.params.platen_friction,
-            rolling_friction: self.params.rolling_friction,
-        }
+        platen_contact_pair(&self.particles, &self.materials, &self.params, i)
     }
 
-    /// Hertz-Mindlin particle-particle contacts over the neighbour list.
-    fn contact_forces(&mut self, h: f64) {
-        self.neighbors
+    /// Hertz-Mindlin particle-particle contacts over the neighbour list: each pair's
+    /// contribution in parallel (above [`PAIR_CHUNK`] pairs) into a per-pair buffer, then
+    /// accumulated in pair order (the same bits for any thread count). Returns whether the
+    /// neighbour list was rebuilt.
+    fn contact_forces(&mut self, h: f64) -> bool {
+        let rebuilt = self
+            .neighbors
             .update(&self.particles.position_m, &self.particles.radius_m);
-        for k in 0..self.neighbors.pairs.len() {
+        let n_pairs = self.neighbors.pairs.len();
+        self.pair_forces.resize(n_pairs, PairForce::default());
+        let (p, mat, params) = (&self.particles, &self.materials, &self.params);
+        let pairs = &self.neighbors.pairs;
+        let work = |start: usize, history: &mut [Vector3<f64>], out: &mut [PairForce]| {
+            for (k, (hist, out)) in history.iter_mut().zip(out.iter_mut()).enumerate() {
+                let (i, j) = pairs[start + k];
+                let (i, j) = (i as usize, j as usize);
+                let Some(c) = particle_contact(p, mat, params, i, j) else {
+                    // The history is reset when a contact ends (written only if non-zero).
+                    if *hist != Vector3::zeros() {
+                        *hist = Vector3::zeros();
+                    }
+                    out.touching = false;
+                    continue;
+                };
+                let (n, ri, rj) = (c.normal, c.radius_i_m, c.radius_j_m);
+                let f = c
+                    .pair
+                    .evaluate(c.overlap_m, &n, &c.v_rel_m_s, &c.w_rel_rad_s, hist, h);
+                *out = PairForce {
+                    touching: true,
+                    overlap_m: c.overlap_m,
+                    force_on_j_n: f.force_on_2_n,
+                    torque_on_j_n_m: (-n * rj).cross(&f.tangential_on_2_n)
+                        + f.rolling_torque_on_2_n_m,
+                    torque_on_i_n_m: (n * ri).cross(&(-f.tangential_on_2_n))
+                        - f.rolling_torque_on_2_n_m,
+                };
+            }
+        };
+        let history = &mut self.neighbors.history_m;
+        let out = &mut self.pair_forces;
+        if n_pairs >= 2 * PAIR_CHUNK {
+            history
+                .par_chunks_mut(PAIR_CHUNK)
+                .zip(out.par_chunks_mut(PAIR_CHUNK))
+                .enumerate()
+                .for_each(|(c, (hi, ou))| work(c * PAIR_CHUNK, hi, ou));
+        } else {
+            work(0, history, out);
+        }
+        for k in 0..n_pairs {
+            let c = self.pair_forces[k];
+            if !c.touching {
+                continue;
+            }
             let (i, j) = self.neighbors.pairs[k];
             let (i, j) = (i as usize, j as usize);
-            let Some(c) = self.particle_contact(i, j) else {
-                self.neighbors.history_m[k] = Vector3::zeros();
-                continue;
-            };
-            let (ri, rj) = (c.radius_i_m, c.radius_j_m);
-            if c.overlap_m > HERTZ_OVERLAP_WARNING_FRACTION * ri.min(rj) && !self.overlap_warned {
-                let what = format!("particles {i} and {j}");
-                self.warn_overlap(&what, c.overlap_m, ri.min(rj));
-            }
-            let (n, pair) = (c.normal, c.pair);
-            let f = pair.evaluate(
-                c.overlap_m,
-                &n,
-                &c.v_rel_m_s,
-                &c.w_rel_rad_s,
-                &mut self.neighbors.history_m[k],
-                h,
-            );
             let p = &mut self.particles;
-            p.force_n[j] += f.force_on_2_n;
-            p.force_n[i] -= f.force_on_2_n;
-            p.torque_n_m[j] += (-n * rj).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
-            p.torque_n_m[i] += (n * ri).cross(&(-f.tangential_on_2_n)) - f.rolling_torque_on_2_n_m;
+            p.force_n[j] += c.force_on_j_n;
+            p.force_n[i] -= c.force_on_j_n;
+            p.torque_n_m[j] += c.torque_on_j_n_m;
+            p.torque_n_m[i] += c.torque_on_i_n_m;
+            let r_min = p.radius_m[i].min(p.radius_m[j]);
+            if c.overlap_m > HERTZ_OVERLAP_WARNING_FRACTION * r_min && !self.overlap_warned {
+                let what = format!("particles {i} and {j}");
+                self.warn_overlap(&what, c.overlap_m, r_min);
+            }
         }
+        rebuilt
     }
 
-    /// Hertz-Mindlin contacts with the two platens and their reaction forces.
-    fn platen_forces(&mut self, h: f64) {
+    /// Hertz-Mindlin contacts with the two platens and their reaction forces, over the
+    /// particles that can reach a platen ([`Platens::refresh_candidates`], refreshed with
+    /// the neighbour list): each candidate's contacts in parallel (above [`PLATEN_CHUNK`]
+    /// candidates) into a buffer, then accumulated in particle order (the same bits for any
+    /// thread count, and as a loop over every particle).
+    fn platen_forces(&mut self, h: f64, neighbours_rebuilt: bool) {
         if !self.platens.enabled {
             self.platens.top_reaction_n = 0.0;
             self.platens.bottom_reaction_n = 0.0;
             return;
         }
+        // Reach of the candidate lists beyond a platen: every particle stays within half
+        // the skin of the neighbour list's reference positions, so within a full skin of
+        // where it was at any refresh in between.
+        let skin = self.neighbors.skin_m;
+        self.platens.refresh_candidates(
+            &self.particles.position_m,
+            &self.particles.radius_m,
+            skin,
+            neighbours_rebuilt,
+        );
         let top_z = self.platens.top_z_m();
         let bottom_z = self.platens.bottom_z_m;
         let platen_v = -Vector3::z() * self.platens.velocity_m_s;
+        let (p, mat, params) = (&self.particles, &self.materials, &self.params);
+        let pl = &self.platens;
+        let n_c = pl.candidates.len();
+        self.platen_contacts.resize(n_c, PlatenForce::default());
+        let work = |start: usize, out: &mut [PlatenForce]| {
+            for (k, out) in out.iter_mut().enumerate() {
+                let i = pl.candidates[start + k] as usize;
+                let pair = platen_contact_pair(p, mat, params, i);
+                let r = p.radius_m[i];
+                let z = p.position_m[i].z;
+                let ob = bottom_z - (z - r);
+                let ot = (z + r) - top_z;
+                *out = PlatenForce {
+                    bottom_overlap_m: ob,
+                    top_overlap_m: ot,
+                    ..PlatenForce::default()
+                };
+                // Bottom platen (body 1) under particle (body 2): normal +z.
+                if ob > 0.0 {
+                    let n = Vector3::z();
+                    let v_rel = p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r));
+                    out.bottom_history_m = pl.bottom_history_m[i];
+                    let f = pair.evaluate(
+                        ob,
+                        &n,
+                        &v_rel,
+                        &p.angular_velocity_rad_s[i],
+                        &mut out.bottom_history_m,
+                        h,
+                    );
+                    out.bottom_force_n = f.force_on_2_n;
+                    out.bottom_torque_n_m =
+                        (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
+                }
+                // Top platen (body 1) over particle (body 2): normal -z.
+                if ot > 0.0 {
+                    let n = -Vector3::z();
+                    let v_rel =
+                        p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r)) - platen_v;
+                    out.top_history_m = pl.top_history_m[i];
+                    let f = pair.evaluate(
+                        ot,
+                        &n,
+                        &v_rel,
+                        &p.angular_velocity_rad_s[i],
+                        &mut out.top_history_m,
+                        h,
+                    );
+                    out.top_force_n = f.force_on_2_n;
+                    out.top_torque_n_m =
+                        (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
+                }
+            }
+        };
+        let out = &mut self.platen_contacts;
+        if n_c >= 2 * PLATEN_CHUNK {
+            out.par_chunks_mut(PLATEN_CHUNK)
+                .enumerate()
+                .for_each(|(c, ou)| work(c * PLATEN_CHUNK, ou));
+        } else {
+            work(0, out);
+        }
         let mut top = 0.0;
         let mut bottom = 0.0;
         // The first particle-platen overlap beyond the Hertz range (platen, particle,
@@ -966,14 +1054,12 @@ impl World {
         } else {
             HERTZ_OVERLAP_WARNING_FRACTION
         };
-        for i in 0..self.particles.len() {
-            let pair = self.platen_contact_pair(i);
-            let p = &mut self.particles;
+        let p = &mut self.particles;
+        let pl = &mut self.platens;
+        for (k, c) in self.platen_contacts.iter().enumerate() {
+            let i = pl.candidates[k] as usize;
             let r = p.radius_m[i];
-            let z = p.position_m[i].z;
-            // Bottom platen (body 1) under particle (body 2): normal +z.
-            let ob = bottom_z - (z - r);
-            let ot = (z + r) - top_z;
+            let (ob, ot) = (c.bottom_overlap_m, c.top_overlap_m);
             if large.is_none() && ob.max(ot) > limit * r {
                 large = Some(if ob > ot {
                     ("bottom", i, ob, r)
@@ -981,41 +1067,22 @@ impl World {
                     ("top", i, ot, r)
                 });
             }
+            // Histories are reset when a contact ends (written only if non-zero).
             if ob > 0.0 {
-                let n = Vector3::z();
-                let v_rel = p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r));
-                let f = pair.evaluate(
-                    ob,
-                    &n,
-                    &v_rel,
-                    &p.angular_velocity_rad_s[i],
-                    &mut self.platens.bottom_history_m[i],
-                    h,
-                );
-                p.force_n[i] += f.force_on_2_n;
-                p.torque_n_m[i] += (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
-                bottom += f.force_on_2_n.z;
-            } else {
-                self.platens.bottom_history_m[i] = Vector3::zeros();
+                p.force_n[i] += c.bottom_force_n;
+                p.torque_n_m[i] += c.bottom_torque_n_m;
+                bottom += c.bottom_force_n.z;
+                pl.bottom_history_m[i] = c.bottom_history_m;
+            } else if pl.bottom_history_m[i] != Vector3::zeros() {
+                pl.bottom_history_m[i] = Vector3::zeros();
             }
-            // Top platen (body 1) over particle (body 2): normal -z.
             if ot > 0.0 {
-                let n = -Vector3::z();
-                let v_rel =
-                    p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r)) - platen_v;
-                let f = pair.evaluate(
-                    ot,
-                    &n,
-                    &v_rel,
-                    &p.angular_velocity_rad_s[i],
-                    &mut self.platens.top_history_m[i],
-                    h,
-                );
-                p.force_n[i] += f.force_on_2_n;
-                p.torque_n_m[i] += (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
-                top -= f.force_on_2_n.z;
-            } else {
-                self.platens.top_history_m[i] = Vector3::zeros();
+                p.force_n[i] += c.top_force_n;
+                p.torque_n_m[i] += c.top_torque_n_m;
+                top -= c.top_force_n.z;
+                pl.top_history_m[i] = c.top_history_m;
+            } else if pl.top_history_m[i] != Vector3::zeros() {
+                pl.top_history_m[i] = Vector3::zeros();
             }
         }
         self.platens.top_reaction_n = top;
@@ -1394,6 +1461,148 @@ impl World {
         self.compute_forces(0.0);
     }
 }
+
+/// Effective mass of a pair: constrained particles count as infinitely heavy.
+fn effective_mass(p: &Particles, i: usize, j: usize) -> f64 {
+    let m = |k: usize| {
+        if p.constraint[k] == Constraint::Free {
+            p.mass_kg[k]
+        } else {
+            f64::INFINITY
+        }
+    };
+    let (mi, mj) = (m(i), m(j));
+    if mi.is_infinite() && mj.is_infinite() {
+        harmonic(p.mass_kg[i], p.mass_kg[j])
+    } else {
+        harmonic(mi, mj)
+    }
+}
+
+/// [`World::particle_contact`] on the parts of the world it reads (for the parallel loop).
+/// A squared-distance test first: a pair farther apart than (r_i + r_j)(1 + 1e-12) is
+/// rejected without a sqrt (the margin leaves the exact test below to decide every pair
+/// within round-off of touching, so the result is the same as without the test).
+fn particle_contact(
+    p: &Particles,
+    mat: &ContactMaterials,
+    params: &Params,
+    i: usize,
+    j: usize,
+) -> Option<ParticleContact> {
+    let d = p.position_m[j] - p.position_m[i];
+    let (ri, rj) = (p.radius_m[i], p.radius_m[j]);
+    let reach = (ri + rj) * (1.0 + 1e-12);
+    if d.norm_squared() > reach * reach {
+        return None;
+    }
+    let dist = d.norm();
+    let overlap = ri + rj - dist;
+    if overlap <= 0.0 || dist == 0.0 {
+        return None;
+    }
+    let n = d / dist;
+    let v_rel = (p.velocity_m_s[j] + p.angular_velocity_rad_s[j].cross(&(-n * rj)))
+        - (p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(n * ri)));
+    let w_rel = p.angular_velocity_rad_s[j] - p.angular_velocity_rad_s[i];
+    let pair = ContactPair {
+        e_star_pa: mat.pp_e_star_pa,
+        g_star_pa: mat.pp_g_star_pa,
+        r_star_m: harmonic(ri, rj),
+        m_star_kg: effective_mass(p, i, j),
+        beta: mat.pp_beta,
+        friction: params.particle_friction,
+        rolling_friction: params.rolling_friction,
+    };
+    Some(ParticleContact {
+        pair,
+        overlap_m: overlap,
+        normal: n,
+        v_rel_m_s: v_rel,
+        w_rel_rad_s: w_rel,
+        radius_i_m: ri,
+        radius_j_m: rj,
+    })
+}
+
+/// The Hertz-Mindlin constants of particle i against a platen (R* = r_i, m* = m_i: the
+/// platen is flat and kinematic).
+fn platen_contact_pair(
+    p: &Particles,
+    mat: &ContactMaterials,
+    params: &Params,
+    i: usize,
+) -> ContactPair {
+    ContactPair {
+        e_star_pa: mat.pl_e_star_pa,
+        g_star_pa: mat.pl_g_star_pa,
+        r_star_m: p.radius_m[i],
+        m_star_kg: p.mass_kg[i],
+        beta: mat.pl_beta,
+        friction: params.platen_friction,
+        rolling_friction: params.rolling_friction,
+    }
+}
+
+/// What one touching particle pair adds to its two particles, computed in parallel and
+/// accumulated in pair order ([`World::contact_forces`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct PairForce {
+    /// The spheres overlap (the other fields are meaningful).
+    touching: bool,
+    /// Overlap (m), for the Hertz range warning.
+    overlap_m: f64,
+    /// Force on j, the opposite on i (N).
+    force_on_j_n: Vector3<f64>,
+    /// Torque on j (N m).
+    torque_on_j_n_m: Vector3<f64>,
+    /// Torque on i (N m).
+    torque_on_i_n_m: Vector3<f64>,
+}
+
+/// What one platen contact adds to its particle, computed in parallel and accumulated in
+/// candidate order ([`World::platen_forces`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct PlatenForce {
+    /// Overlap with the bottom platen (m), > 0 when touching.
+    bottom_overlap_m: f64,
+    /// Overlap with the top platen (m), > 0 when touching.
+    top_overlap_m: f64,
+    /// Force of the bottom platen on the particle (N).
+    bottom_force_n: Vector3<f64>,
+    /// Torque of the bottom platen on the particle (N m).
+    bottom_torque_n_m: Vector3<f64>,
+    /// Force of the top platen on the particle (N).
+    top_force_n: Vector3<f64>,
+    /// Torque of the top platen on the particle (N m).
+    top_torque_n_m: Vector3<f64>,
+    /// The bottom contact's tangential history after this step (m).
+    bottom_history_m: Vector3<f64>,
+    /// The top contact's tangential history after this step (m).
+    top_history_m: Vector3<f64>,
+}
+
+/// Neighbour pairs per parallel work item of the contact loop; below twice this it runs on
+/// one thread.
+const PAIR_CHUNK: usize = 4096;
+
+/// Platen candidates per parallel work item; below twice this the platen loop runs on one
+/// thread.
+const PLATEN_CHUNK: usize = 256;
+
+/// Particles per parallel work item of the force reset; below twice this it runs on one
+/// thread.
+const RESET_CHUNK: usize = 8192;
+
+/// One chunk of the arrays of the force reset: forces, torques, external forces and
+/// torques, masses.
+type ResetChunk<'a> = (
+    &'a mut [Vector3<f64>],
+    &'a mut [Vector3<f64>],
+    &'a [Vector3<f64>],
+    &'a [Vector3<f64>],
+    &'a [f64],
+);
 
 #[cfg(test)]
 mod tests {
