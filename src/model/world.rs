@@ -256,9 +256,13 @@ pub struct World {
     /// Scratch buffer of per-bond actions (not state).
     #[serde(skip)]
     actions: Vec<BondAction>,
-    /// Scratch buffer of per-pair contact contributions (not state).
+    /// Scratch buffer of per-pair contact contributions, meaningful where
+    /// `pair_touching` is set (not state).
     #[serde(skip)]
     pair_forces: Vec<PairForce>,
+    /// Scratch flags: the pair of the neighbour list touches this step (not state).
+    #[serde(skip)]
+    pair_touching: Vec<bool>,
     /// Scratch buffer of per-candidate platen contributions (not state).
     #[serde(skip)]
     platen_contacts: Vec<PlatenForce>,
@@ -434,6 +438,7 @@ impl World {
             overlap_warned: false,
             actions: Vec::new(),
             pair_forces: Vec::new(),
+            pair_touching: Vec::new(),
             platen_contacts: Vec::new(),
             warnings,
         };
@@ -897,26 +902,40 @@ impl World {
             .update(&self.particles.position_m, &self.particles.radius_m);
         let n_pairs = self.neighbors.pairs.len();
         self.pair_forces.resize(n_pairs, PairForce::default());
+        self.pair_touching.resize(n_pairs, false);
         let (p, mat, params) = (&self.particles, &self.materials, &self.params);
         let pairs = &self.neighbors.pairs;
-        let work = |start: usize, history: &mut [Vector3<f64>], out: &mut [PairForce]| {
-            for (k, (hist, out)) in history.iter_mut().zip(out.iter_mut()).enumerate() {
+        let work = |start: usize,
+                    history: &mut [Vector3<f64>],
+                    touching: &mut [bool],
+                    out: &mut [PairForce]| {
+            for k in 0..history.len() {
+                let (hist, out) = (&mut history[k], &mut out[k]);
                 let (i, j) = pairs[start + k];
                 let (i, j) = (i as usize, j as usize);
-                let Some(c) = particle_contact(p, mat, params, i, j) else {
+                // The squared-distance rejection of `particle_contact`, inlined here for
+                // the common case of a neighbour that does not touch.
+                let reach = (p.radius_m[i] + p.radius_m[j]) * (1.0 + 1e-12);
+                let apart = (p.position_m[j] - p.position_m[i]).norm_squared() > reach * reach;
+                let contact = if apart {
+                    None
+                } else {
+                    particle_contact(p, mat, params, i, j)
+                };
+                let Some(c) = contact else {
                     // The history is reset when a contact ends (written only if non-zero).
                     if *hist != Vector3::zeros() {
                         *hist = Vector3::zeros();
                     }
-                    out.touching = false;
+                    touching[k] = false;
                     continue;
                 };
                 let (n, ri, rj) = (c.normal, c.radius_i_m, c.radius_j_m);
                 let f = c
                     .pair
                     .evaluate(c.overlap_m, &n, &c.v_rel_m_s, &c.w_rel_rad_s, hist, h);
+                touching[k] = true;
                 *out = PairForce {
-                    touching: true,
                     overlap_m: c.overlap_m,
                     force_on_j_n: f.force_on_2_n,
                     torque_on_j_n_m: (-n * rj).cross(&f.tangential_on_2_n)
@@ -927,21 +946,24 @@ impl World {
             }
         };
         let history = &mut self.neighbors.history_m;
+        let touching = &mut self.pair_touching;
         let out = &mut self.pair_forces;
         if n_pairs >= 2 * PAIR_CHUNK {
             history
                 .par_chunks_mut(PAIR_CHUNK)
+                .zip(touching.par_chunks_mut(PAIR_CHUNK))
                 .zip(out.par_chunks_mut(PAIR_CHUNK))
                 .enumerate()
-                .for_each(|(c, (hi, ou))| work(c * PAIR_CHUNK, hi, ou));
+                .for_each(|(c, ((hi, to), ou))| work(c * PAIR_CHUNK, hi, to, ou));
         } else {
-            work(0, history, out);
+            work(0, history, touching, out);
         }
         for k in 0..n_pairs {
-            let c = self.pair_forces[k];
-            if !c.touching {
+            // Only touching pairs' entries are read (and were written this step).
+            if !self.pair_touching[k] {
                 continue;
             }
+            let c = self.pair_forces[k];
             let (i, j) = self.neighbors.pairs[k];
             let (i, j) = (i as usize, j as usize);
             let p = &mut self.particles;
@@ -1548,8 +1570,6 @@ fn platen_contact_pair(
 /// accumulated in pair order ([`World::contact_forces`]).
 #[derive(Debug, Clone, Copy, Default)]
 struct PairForce {
-    /// The spheres overlap (the other fields are meaningful).
-    touching: bool,
     /// Overlap (m), for the Hertz range warning.
     overlap_m: f64,
     /// Force on j, the opposite on i (N).
