@@ -17,6 +17,6 @@ pub use params::{ParamError, Params};
 pub use particles::Constraint;
 pub use platen::PlatenPath;
 pub use world::{
-    BondReport, ContactPartner, ContactReport, KernelPath, Observables, ParticleReport, World,
-    HERTZ_OVERLAP_WARNING_FRACTION,
+    BondReport, ContactPartner, ContactReport, KernelPath, Observables, ParticleReport, PhaseTimes,
+    World, HERTZ_OVERLAP_WARNING_FRACTION,
 };
