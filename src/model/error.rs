@@ -56,6 +56,30 @@ pub enum ModelError {
         /// The limit (m/s).
         limit_m_s: f64,
     },
+    /// The quasi-static solver found no static equilibrium for the commanded platen
+    /// position, even after the allowed halvings of the increment; the world is left in the
+    /// last equilibrium it reached (at `reached_m`).
+    #[error(
+        "quasi_static: no static equilibrium found moving the platen from {from_m:e} m to \
+         {displacement_m:e} m: stopped at {reached_m:e} m after {cuts} halvings of the increment \
+         (residual {residual_n:e} N, tolerance {tolerance_n:e} N); use smaller communication \
+         steps, or solver = explicit for this load path (the structure may be losing its \
+         support, sliding freely, or a particle may have lost all its bonds and contacts)"
+    )]
+    QuasiStaticNotConverged {
+        /// Platen displacement at the start of the call (m).
+        from_m: f64,
+        /// Commanded platen displacement (m).
+        displacement_m: f64,
+        /// Platen displacement of the last equilibrium reached (m).
+        reached_m: f64,
+        /// Halvings of the increment tried.
+        cuts: u32,
+        /// Residual norm of the last attempt (N).
+        residual_n: f64,
+        /// The convergence tolerance on the residual norm (N).
+        tolerance_n: f64,
+    },
     /// The simulation produced a non-finite state (an instability).
     #[error("the simulation became unstable at t = {time_s:e} s: {what} is not finite")]
     Unstable {

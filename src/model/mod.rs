@@ -8,12 +8,14 @@ pub mod neighbor;
 pub mod params;
 pub mod particles;
 pub mod platen;
+pub mod quasi_static;
 pub mod world;
 
 pub use error::ModelError;
 pub use params::{ParamError, Params};
 pub use particles::Constraint;
 pub use platen::PlatenPath;
+pub use quasi_static::{QuasiStaticLinearization, QuasiStaticOutcome, QuasiStaticReport};
 pub use world::{
     BondReport, ContactPartner, ContactReport, Observables, ParticleReport, World,
     HERTZ_OVERLAP_WARNING_FRACTION,

@@ -180,35 +180,35 @@ struct ContactMaterials {
 }
 
 /// A touching particle pair as the contact law sees it ([`World::particle_contact`]).
-struct ParticleContact {
-    pair: ContactPair,
+pub(super) struct ParticleContact {
+    pub(super) pair: ContactPair,
     /// Overlap of the two spheres (m), > 0.
-    overlap_m: f64,
+    pub(super) overlap_m: f64,
     /// Unit normal from particle i to particle j.
-    normal: Vector3<f64>,
+    pub(super) normal: Vector3<f64>,
     /// Velocity of j's contact point relative to i's (m/s).
-    v_rel_m_s: Vector3<f64>,
+    pub(super) v_rel_m_s: Vector3<f64>,
     /// Angular velocity of j relative to i (rad/s).
-    w_rel_rad_s: Vector3<f64>,
+    pub(super) w_rel_rad_s: Vector3<f64>,
     /// Radius of particle i (m).
-    radius_i_m: f64,
+    pub(super) radius_i_m: f64,
     /// Radius of particle j (m).
-    radius_j_m: f64,
+    pub(super) radius_j_m: f64,
 }
 
 /// The whole simulation state. `Clone` and serde give FMU state snapshots.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct World {
-    params: Params,
+    pub(super) params: Params,
     structure_name: String,
-    particles: Particles,
-    bonds: Bonds,
-    neighbors: NeighborList,
-    platens: Platens,
+    pub(super) particles: Particles,
+    pub(super) bonds: Bonds,
+    pub(super) neighbors: NeighborList,
+    pub(super) platens: Platens,
     materials: ContactMaterials,
     critical: CriticalSteps,
     dt_s: f64,
-    time_s: f64,
+    pub(super) time_s: f64,
     steps: u64,
     /// True once the Hertz range warning (an overlap beyond
     /// [`HERTZ_OVERLAP_WARNING_FRACTION`]) has been raised in this run.
@@ -220,6 +220,9 @@ pub struct World {
     /// stepping), drained by [`World::take_warnings`]; not state.
     #[serde(skip)]
     warnings: Vec<String>,
+    /// Work buffers and the reusable factorisation of the quasi-static solver (not state).
+    #[serde(skip)]
+    pub(super) quasi_static: super::quasi_static::Cache,
 }
 
 /// Rayleigh time step pi r sqrt(rho/G) / (0.1631 nu + 0.8766) (s), SPEC.md section 4.
@@ -388,6 +391,7 @@ impl World {
             overlap_warned: false,
             actions: Vec::new(),
             warnings,
+            quasi_static: Default::default(),
         };
         world.compute_forces(0.0);
         Ok(world)
@@ -755,7 +759,7 @@ impl World {
     /// positions and velocities, or `None` when their spheres do not overlap: the contact
     /// constants, the overlap, the normal from i to j and the relative velocities of j
     /// against i at the contact point. One definition for the force loop and the reports.
-    fn particle_contact(&self, i: usize, j: usize) -> Option<ParticleContact> {
+    pub(super) fn particle_contact(&self, i: usize, j: usize) -> Option<ParticleContact> {
         let mat = &self.materials;
         let p = &self.particles;
         let d = p.position_m[j] - p.position_m[i];
@@ -791,7 +795,7 @@ impl World {
 
     /// The Hertz-Mindlin constants of particle i against a platen (R* = r_i, m* = m_i: the
     /// platen is flat and kinematic).
-    fn platen_contact_pair(&self, i: usize) -> ContactPair {
+    pub(super) fn platen_contact_pair(&self, i: usize) -> ContactPair {
         let mat = &self.materials;
         let p = &self.particles;
         ContactPair {

@@ -1,0 +1,933 @@
+//! The quasi-static solver: the static equilibrium of every free particle for a commanded
+//! top platen position, with the very force laws of the explicit solver (issue 11).
+//!
+//! Owns: the Newton-Raphson iteration over the 6 degrees of freedom of every free particle,
+//! its consistent tangent, the sparse LU (faer) with its reusable symbolic factorisation,
+//! automatic sub-increments, and the bisection to the onset of the first bond failure.
+//! Does not integrate in time and never breaks a bond.
+//!
+//! # Unknowns
+//! Per free particle the increment from the committed state: the translation dx (m) and
+//! the rotation vector theta (rad) of the orientation update q = exp(theta) q_c (large
+//! rotations: the orientation is updated multiplicatively by the exponential map; across
+//! calls the committed orientation carries any finite rotation). Particles held by the top
+//! platen (`Constraint::TopPlaten`) move with it, `Fixed` and `BottomPlaten` ones stay.
+//!
+//! # Residual (one implementation of each law)
+//! The residual is the sum of forces and torques on each free particle, from the model's own
+//! laws: `bond::deformation`, `BeamCoefficients::local_loads`, `LocalLoads::action` for the
+//! bonds, and `ContactPair::evaluate` through the world's `particle_contact` and
+//! `platen_contact_pair` for the contacts, with the dashpots off (`beta = 0`), the particle
+//! velocities set to (trial increment) / h, `dt_s = h` (h the increment's duration, or 1 s
+//! for a zero duration), and the committed tangential histories: `evaluate` then gives the
+//! trial history and the Coulomb return mapping exactly as in the explicit solver. Gravity,
+//! external loads and the rolling friction option as in the explicit force loop; no global
+//! damping. Histories are committed only when an increment has converged.
+//!
+//! # Tangent
+//! The exact derivative of that residual, by forward-mode dual numbers (module `dual`) over
+//! a transcription of the bond kinematics and of the Mindlin spring (module `linearize`),
+//! which tests check against the model's laws to round-off and against central finite
+//! differences of the real residual. Bond rotations are differentiated with respect to
+//! spatial rotation increments and mapped to the unknowns theta by the left Jacobian of
+//! SO(3).
+//!
+//! # Convergence criterion
+//! With the residual norm ||r|| (2-norm over the free degrees of freedom, torques divided by
+//! the particle radius to give newtons) and the force scale F (the largest bond, contact,
+//! external or platen reaction force magnitude of the evaluation), an increment has
+//! converged when ||r|| <= [`TOL_RESIDUAL`] F and the energy of the last Newton correction
+//! du, |du . r| <= [`TOL_ENERGY`] F r_p (r_p the largest particle radius). With
+//! `TOL_RESIDUAL = 1e-9` the equilibrium error of every force is far below 0.05 % of the
+//! force (about 1e-9 of it).
+//!
+//! # Newton strategy
+//! The last factorisation is kept (also across calls) and reused while the residual
+//! contracts by at least [`REUSE_RATE`] per iteration (modified Newton); otherwise the
+//! tangent is assembled and factorised at the current iterate. The symbolic LU is reused
+//! while the sparsity pattern (free particle blocks coupled by intact bonds and by the
+//! neighbour list's candidate pairs) does not change. A step with a fresh tangent that
+//! increases the residual is halved (at most [`LINE_SEARCH_HALVINGS`] times). The
+//! predictor extrapolates the last converged increment linearly in the platen displacement.
+//! When an increment does not converge in [`MAX_ITERATIONS`] iterations it is halved and
+//! retried from the committed state (at most [`MAX_CUTS`] halvings in a row), and grows
+//! back by doubling after each converged sub-increment.
+//!
+//! # Singular cases
+//! - A free particle held by nothing (no intact bond, no contact at the trial state) keeps
+//!   its position and orientation: its degrees of freedom are removed from the system (unit
+//!   diagonal, zero residual). No force acts on it, so no equilibrium fixes it; keeping it
+//!   in place is what the explicit solver does for a particle at rest.
+//! - A free spin about a single contact normal (Hertz-Mindlin gives no torsional stiffness)
+//!   and any other zero-stiffness mode: the *tangent only* gets a regularisation
+//!   [`REGULARISATION`] times the mean diagonal stiffness on every translational and
+//!   rotational degree of freedom. The residual is untouched, so the equilibrium found is
+//!   the model's own; along a zero-stiffness mode the residual has no component (no load
+//!   drives the mode), so the mode is not moved. For loaded modes the regularisation changes
+//!   the tangent by 1e-8 of its diagonal, which only slows Newton's quadratic convergence
+//!   imperceptibly.
+//!
+//! # Bond failure
+//! When the equilibrium at the end of an increment has a bond past its strength (the
+//! explicit solver's `fails` test), the increment is bisected from the call's start state
+//! to a fraction tolerance [`ONSET_FRACTION_TOLERANCE`]: the world is left at the
+//! equilibrium of the smallest fraction found with a failing bond (past its strength by
+//! at most that tolerance of the increment), and the caller continues explicitly.
+
+#![allow(clippy::needless_range_loop)] // index loops over parallel arrays read clearer
+
+mod dual;
+mod linearize;
+mod sparse;
+
+use std::time::Instant;
+
+use nalgebra::{UnitQuaternion, Vector3};
+
+use super::bond::{self, fails, LocalLoads};
+use super::particles::Constraint;
+use super::{ModelError, World};
+use linearize::left_jacobian;
+use sparse::BlockLu;
+
+/// Relative residual tolerance: ||r|| <= TOL_RESIDUAL * force scale.
+pub const TOL_RESIDUAL: f64 = 1e-9;
+/// Energy tolerance: |du . r| <= TOL_ENERGY * force scale * particle radius.
+pub const TOL_ENERGY: f64 = 1e-14;
+/// Newton iterations per (sub-)increment before it is halved.
+pub const MAX_ITERATIONS: u32 = 30;
+/// Halvings of an increment in a row before giving up.
+pub const MAX_CUTS: u32 = 12;
+/// A kept factorisation is reused while ||r_new|| <= REUSE_RATE ||r_old||.
+pub const REUSE_RATE: f64 = 0.2;
+/// Halvings of a Newton step that increases the residual.
+pub const LINE_SEARCH_HALVINGS: u32 = 6;
+/// Tangent-only regularisation relative to the mean diagonal stiffness.
+pub const REGULARISATION: f64 = 1e-8;
+/// Bisection tolerance of the bond failure onset, as a fraction of the increment.
+pub const ONSET_FRACTION_TOLERANCE: f64 = 1e-3;
+
+/// Work counters of one quasi-static call (for logs and the benchmark).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct QuasiStaticReport {
+    /// Newton iterations, total over all sub-increments (and bisection solves).
+    pub newton_iterations: u32,
+    /// Converged sub-increments.
+    pub sub_increments: u32,
+    /// Numeric LU factorisations.
+    pub factorizations: u32,
+    /// Wall time spent in numeric factorisations (s).
+    pub factorization_time_s: f64,
+    /// Final residual norm (N) the solver converged to.
+    pub residual_n: f64,
+    /// Residual evaluations (each a full pass over bonds and contacts).
+    pub residual_evaluations: u32,
+    /// Symbolic factorisations (a new sparsity pattern).
+    pub symbolic_factorizations: u32,
+}
+
+/// How a quasi-static call ended.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum QuasiStaticOutcome {
+    /// Static equilibrium at the commanded platen displacement.
+    Converged(QuasiStaticReport),
+    /// A bond reaches its strength at `fraction` (0, 1] of this increment (bisection); the
+    /// world is left in the equilibrium of that onset, velocities zero, time advanced by
+    /// `fraction * duration_s`, platen at the onset displacement. The caller continues with
+    /// the explicit solver from there.
+    BondFailureOnset {
+        /// Fraction of the increment at the onset.
+        fraction: f64,
+        /// Work counters.
+        report: QuasiStaticReport,
+    },
+}
+
+/// The residual and the consistent tangent at a trial state, for diagnostics and tests.
+#[derive(Debug, Clone, PartialEq)]
+pub struct QuasiStaticLinearization {
+    /// The free particles, in the order of the unknowns (6 per particle: dx, theta).
+    pub free_particles: Vec<usize>,
+    /// Residual: force (N) and torque (N m) sums on each free particle.
+    pub residual: Vec<f64>,
+    /// Tangent -d(residual)/d(unknowns), dense row-major, without regularisation.
+    pub tangent: Vec<f64>,
+}
+
+/// Work buffers and the kept factorisation (not state: cloning gives an empty cache).
+#[derive(Default)]
+pub struct Cache {
+    lu: BlockLu,
+    /// Last converged increment per free particle (dx, theta) and its platen increment.
+    last_increment: Vec<f64>,
+    last_platen_increment_m: f64,
+    last_free: Vec<usize>,
+}
+
+impl Clone for Cache {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl std::fmt::Debug for Cache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("quasi_static::Cache")
+    }
+}
+
+/// The committed state an increment starts from.
+#[derive(Clone)]
+struct Committed {
+    x: Vec<Vector3<f64>>,
+    q: Vec<UnitQuaternion<f64>>,
+    u_m: f64,
+}
+
+/// The result of one residual evaluation.
+#[derive(Default)]
+struct Eval {
+    /// Residual per free DOF (N, N m).
+    r: Vec<f64>,
+    /// ||r|| with torques over the particle radius (N).
+    norm_n: f64,
+    /// Force scale (N).
+    scale_n: f64,
+    /// A bond past its strength.
+    failing: bool,
+    forces: Vec<Vector3<f64>>,
+    torques: Vec<Vector3<f64>>,
+    pp_history: Vec<Vector3<f64>>,
+    bottom_history: Vec<Vector3<f64>>,
+    top_history: Vec<Vector3<f64>>,
+    loads: Vec<LocalLoads>,
+    lengths: Vec<f64>,
+    top_n: f64,
+    bottom_n: f64,
+    /// Free particles held by nothing (by free index).
+    pinned: Vec<bool>,
+}
+
+/// Degrees-of-freedom layout of one call.
+struct Layout {
+    free: Vec<usize>,
+    /// Free index per particle, `u32::MAX` for a held one.
+    index: Vec<u32>,
+    radius_m: Vec<f64>,
+}
+
+impl Layout {
+    fn dof(&self, p: usize) -> Option<usize> {
+        let k = self.index[p];
+        (k != u32::MAX).then_some(k as usize)
+    }
+}
+
+/// Ways one attempt at an increment can fail (then it is halved).
+enum Attempt {
+    Converged,
+    NotConverged { residual_n: f64, tolerance_n: f64 },
+}
+
+impl World {
+    /// Moves the top platen to `displacement_m` and finds the static equilibrium of every
+    /// free particle; advances the clock by `duration_s` (no dynamics: velocities zero).
+    /// See the module documentation for the method, the convergence criterion and the
+    /// rules for singular cases.
+    pub fn equilibrate(
+        &mut self,
+        displacement_m: f64,
+        duration_s: f64,
+    ) -> Result<QuasiStaticOutcome, ModelError> {
+        if !displacement_m.is_finite() || displacement_m < 0.0 {
+            return Err(ModelError::InvalidInput {
+                name: "platen_displacement",
+                value: displacement_m,
+                reason: "must be finite and >= 0 (the platen cannot rise above its \
+                         first-touch position)",
+            });
+        }
+        if !(duration_s.is_finite() && duration_s >= 0.0) {
+            return Err(ModelError::InvalidInput {
+                name: "step size",
+                value: duration_s,
+                reason: "must be finite and >= 0",
+            });
+        }
+        let mut cache = std::mem::take(&mut self.quasi_static);
+        let result = self.equilibrate_with(&mut cache, displacement_m, duration_s);
+        self.quasi_static = cache;
+        result
+    }
+
+    fn equilibrate_with(
+        &mut self,
+        cache: &mut Cache,
+        displacement_m: f64,
+        duration_s: f64,
+    ) -> Result<QuasiStaticOutcome, ModelError> {
+        let layout = self.layout();
+        let mut report = QuasiStaticReport::default();
+        let u0 = self.platens.displacement_m;
+        let t0 = self.time_s;
+        let start = self.snapshot();
+        let failing = self.solve_to(cache, &layout, u0, displacement_m, duration_s, &mut report)?;
+        if !failing {
+            self.time_s = t0 + duration_s;
+            return Ok(QuasiStaticOutcome::Converged(report));
+        }
+        // Bisection on the increment for the onset of the first failure.
+        let (mut lo, mut hi) = (0.0f64, 1.0f64);
+        let mut at_hi = true;
+        while hi - lo > ONSET_FRACTION_TOLERANCE {
+            let mid = 0.5 * (lo + hi);
+            self.restore(&start);
+            let u = u0 + mid * (displacement_m - u0);
+            if self.solve_to(cache, &layout, u0, u, mid * duration_s, &mut report)? {
+                hi = mid;
+                at_hi = true;
+            } else {
+                lo = mid;
+                at_hi = false;
+            }
+        }
+        if !at_hi {
+            self.restore(&start);
+            let u = u0 + hi * (displacement_m - u0);
+            self.solve_to(cache, &layout, u0, u, hi * duration_s, &mut report)?;
+        }
+        self.time_s = t0 + hi * duration_s;
+        Ok(QuasiStaticOutcome::BondFailureOnset {
+            fraction: hi,
+            report,
+        })
+    }
+
+    /// The residual and consistent tangent at the committed state plus the trial
+    /// `increment` (6 per free particle: dx (m), theta (rad), in the order of
+    /// `free_particles`) with the top platen at `displacement_m`, over a duration
+    /// `duration_s`. The world is left unchanged. For tests and diagnostics.
+    pub fn quasi_static_linearization(
+        &mut self,
+        displacement_m: f64,
+        duration_s: f64,
+        increment: &[f64],
+    ) -> QuasiStaticLinearization {
+        let layout = self.layout();
+        let n = 6 * layout.free.len();
+        assert_eq!(increment.len(), n, "6 unknowns per free particle");
+        let start = self.snapshot();
+        let c = self.committed();
+        let h_s = if duration_s > 0.0 { duration_s } else { 1.0 };
+        let mut cache = std::mem::take(&mut self.quasi_static);
+        self.set_trial(&layout, &c, increment, displacement_m, h_s);
+        let mut e = Eval::default();
+        self.evaluate(&layout, &c, increment, h_s, &mut e, None);
+        let mut dense = vec![0.0; n * n];
+        self.evaluate(&layout, &c, increment, h_s, &mut e, Some(&mut cache.lu));
+        cache.lu.to_dense(&mut dense, n);
+        self.restore(&start);
+        self.quasi_static = cache;
+        QuasiStaticLinearization {
+            free_particles: layout.free,
+            residual: e.r,
+            tangent: dense,
+        }
+    }
+
+    fn layout(&self) -> Layout {
+        let p = &self.particles;
+        let mut index = vec![u32::MAX; p.len()];
+        let mut free = Vec::new();
+        for i in 0..p.len() {
+            if p.constraint[i] == Constraint::Free {
+                index[i] = free.len() as u32;
+                free.push(i);
+            }
+        }
+        Layout {
+            radius_m: free.iter().map(|&i| p.radius_m[i]).collect(),
+            free,
+            index,
+        }
+    }
+
+    fn committed(&self) -> Committed {
+        Committed {
+            x: self.particles.position_m.clone(),
+            q: self.particles.orientation.clone(),
+            u_m: self.platens.displacement_m,
+        }
+    }
+
+    /// The whole mutable state a failed attempt or a bisection restores.
+    fn snapshot(&self) -> Snapshot {
+        Snapshot {
+            committed: self.committed(),
+            neighbors: self.neighbors.clone(),
+            bottom_history: self.platens.bottom_history_m.clone(),
+            top_history: self.platens.top_history_m.clone(),
+            loads: self.bonds.loads.clone(),
+            lengths: self.bonds.current_length_m.clone(),
+            forces: self.particles.force_n.clone(),
+            torques: self.particles.torque_n_m.clone(),
+            reactions: (self.platens.top_reaction_n, self.platens.bottom_reaction_n),
+        }
+    }
+
+    fn restore(&mut self, s: &Snapshot) {
+        self.particles.position_m.clone_from(&s.committed.x);
+        self.particles.orientation.clone_from(&s.committed.q);
+        self.platens.displacement_m = s.committed.u_m;
+        self.neighbors.clone_from(&s.neighbors);
+        self.platens.bottom_history_m.clone_from(&s.bottom_history);
+        self.platens.top_history_m.clone_from(&s.top_history);
+        self.bonds.loads.clone_from(&s.loads);
+        self.bonds.current_length_m.clone_from(&s.lengths);
+        self.particles.force_n.clone_from(&s.forces);
+        self.particles.torque_n_m.clone_from(&s.torques);
+        (self.platens.top_reaction_n, self.platens.bottom_reaction_n) = s.reactions;
+        self.zero_velocities();
+    }
+
+    fn zero_velocities(&mut self) {
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            p.velocity_m_s[i] = Vector3::zeros();
+            p.angular_velocity_rad_s[i] = Vector3::zeros();
+        }
+        self.platens.velocity_m_s = 0.0;
+    }
+
+    /// Equilibrium path from the committed state at `u_from` to `u_to` with automatic
+    /// sub-increments; returns whether the end state has a bond past its strength.
+    fn solve_to(
+        &mut self,
+        cache: &mut Cache,
+        layout: &Layout,
+        u_from: f64,
+        u_to: f64,
+        duration_s: f64,
+        report: &mut QuasiStaticReport,
+    ) -> Result<bool, ModelError> {
+        let total = u_to - u_from;
+        let mut done = 0.0f64; // fraction of the increment reached
+        let mut step = 1.0f64; // fraction of the increment tried next
+        let mut cuts = 0u32;
+        let mut eval = Eval::default();
+        loop {
+            let target = (done + step).min(1.0);
+            let u_target = if target >= 1.0 {
+                u_to
+            } else {
+                u_from + target * total
+            };
+            let frac = target - done;
+            let h_s = if duration_s > 0.0 {
+                duration_s * frac
+            } else {
+                1.0
+            };
+            let c = self.committed();
+            match self.newton(cache, layout, &c, u_target, h_s, &mut eval, report) {
+                Attempt::Converged => {
+                    self.commit(layout, &eval, u_target);
+                    report.sub_increments += 1;
+                    report.residual_n = eval.norm_n;
+                    done = target;
+                    if done >= 1.0 {
+                        return Ok(eval.failing);
+                    }
+                    cuts = 0;
+                    step = (2.0 * step).min(1.0 - done);
+                }
+                Attempt::NotConverged {
+                    residual_n,
+                    tolerance_n,
+                } => {
+                    self.particles.position_m.clone_from(&c.x);
+                    self.particles.orientation.clone_from(&c.q);
+                    self.platens.displacement_m = c.u_m;
+                    self.zero_velocities();
+                    cuts += 1;
+                    if cuts > MAX_CUTS {
+                        return Err(ModelError::QuasiStaticNotConverged {
+                            from_m: u_from,
+                            displacement_m: u_to,
+                            reached_m: c.u_m,
+                            cuts: cuts - 1,
+                            residual_n,
+                            tolerance_n,
+                        });
+                    }
+                    step *= 0.5;
+                    // The extrapolation may be what failed: predict nothing after a cut.
+                    cache.last_increment.clear();
+                }
+            }
+        }
+    }
+
+    /// Newton iteration for one (sub-)increment from `c` to platen displacement `u_m`.
+    #[allow(clippy::too_many_arguments)]
+    fn newton(
+        &mut self,
+        cache: &mut Cache,
+        layout: &Layout,
+        c: &Committed,
+        u_m: f64,
+        h_s: f64,
+        e: &mut Eval,
+        report: &mut QuasiStaticReport,
+    ) -> Attempt {
+        let n = 6 * layout.free.len();
+        let du_platen = u_m - c.u_m;
+        // Predictor: the last converged increment, scaled to this platen increment.
+        let mut du = vec![0.0; n];
+        if cache.last_free == layout.free
+            && cache.last_increment.len() == n
+            && cache.last_platen_increment_m != 0.0
+        {
+            let s = du_platen / cache.last_platen_increment_m;
+            for (d, l) in du.iter_mut().zip(&cache.last_increment) {
+                *d = s * l;
+            }
+        }
+        let r_p = layout.radius_m.iter().cloned().fold(0.0, f64::max);
+        let evals = std::cell::Cell::new(0u32);
+        let eval_at = |w: &mut World, du: &[f64], e: &mut Eval, lu: Option<&mut BlockLu>| {
+            w.set_trial(layout, c, du, u_m, h_s);
+            w.evaluate(layout, c, du, h_s, e, lu);
+            evals.set(evals.get() + 1);
+        };
+        eval_at(self, &du, e, None);
+        // Pinned particles keep their committed state.
+        for (k, &pinned) in e.pinned.iter().enumerate() {
+            if pinned {
+                du[6 * k..6 * k + 6].fill(0.0);
+            }
+        }
+        let mut step = vec![0.0; n];
+        let mut trial = vec![0.0; n];
+        let mut fresh = false;
+        let mut need_refactor = !cache.lu.is_factored(n);
+        let mut last_energy = f64::INFINITY;
+        for it in 0..=MAX_ITERATIONS {
+            let tol_r = TOL_RESIDUAL * e.scale_n.max(1e-12);
+            let tol_e = TOL_ENERGY * e.scale_n.max(1e-12) * r_p;
+            let small = e.norm_n <= tol_r;
+            if small && (last_energy <= tol_e || e.norm_n <= 1e-3 * tol_r) {
+                if du_platen != 0.0 {
+                    cache.last_increment.clone_from(&du);
+                    cache.last_platen_increment_m = du_platen;
+                    cache.last_free.clone_from(&layout.free);
+                }
+                report.residual_evaluations += evals.get();
+                return Attempt::Converged;
+            }
+            if it == MAX_ITERATIONS || !e.norm_n.is_finite() {
+                break;
+            }
+            report.newton_iterations += 1;
+            let mut attempts = 0;
+            loop {
+                attempts += 1;
+                if need_refactor {
+                    let mut t = Eval::default();
+                    eval_at(self, &du, &mut t, Some(&mut cache.lu));
+                    let t0 = Instant::now();
+                    let ok = cache.lu.factor(report);
+                    report.factorization_time_s += t0.elapsed().as_secs_f64();
+                    report.factorizations += 1;
+                    if !ok {
+                        report.residual_evaluations += evals.get();
+                        return Attempt::NotConverged {
+                            residual_n: e.norm_n,
+                            tolerance_n: tol_r,
+                        };
+                    }
+                    fresh = true;
+                    need_refactor = false;
+                }
+                step.clone_from(&e.r);
+                for (k, &pinned) in e.pinned.iter().enumerate() {
+                    if pinned {
+                        step[6 * k..6 * k + 6].fill(0.0);
+                    }
+                }
+                cache.lu.solve(&mut step);
+                let energy = step.iter().zip(&e.r).map(|(a, b)| a * b).sum::<f64>().abs();
+                let norm_old = e.norm_n;
+                let mut alpha = 1.0;
+                let mut accepted = false;
+                for _ in 0..=LINE_SEARCH_HALVINGS {
+                    for k in 0..n {
+                        trial[k] = du[k] + alpha * step[k];
+                    }
+                    let mut t = std::mem::take(e);
+                    eval_at(self, &trial, &mut t, None);
+                    *e = t;
+                    if e.norm_n < norm_old || e.norm_n <= tol_r {
+                        accepted = true;
+                        break;
+                    }
+                    if !fresh {
+                        break;
+                    }
+                    alpha *= 0.5;
+                }
+                if !accepted && !fresh && attempts < 2 {
+                    // A kept factorisation that does not reduce the residual: refactor at
+                    // the current iterate and retry the step.
+                    let mut t = std::mem::take(e);
+                    eval_at(self, &du, &mut t, None);
+                    *e = t;
+                    need_refactor = true;
+                    continue;
+                }
+                du.clone_from(&trial);
+                last_energy = alpha * energy;
+                let rate = e.norm_n / norm_old;
+                fresh = false;
+                if rate > REUSE_RATE {
+                    need_refactor = true;
+                }
+                break;
+            }
+        }
+        report.residual_evaluations += evals.get();
+        Attempt::NotConverged {
+            residual_n: e.norm_n,
+            tolerance_n: TOL_RESIDUAL * e.scale_n,
+        }
+    }
+
+    /// Writes the trial state for increment `du` and platen displacement `u_m` into the
+    /// particles (positions, orientations) and sets the velocities to increment / h, so that
+    /// the contact laws see the trial increment of the contact-point displacement.
+    fn set_trial(&mut self, layout: &Layout, c: &Committed, du: &[f64], u_m: f64, h_s: f64) {
+        let p = &mut self.particles;
+        for i in 0..p.len() {
+            match layout.dof(i) {
+                Some(k) => {
+                    let dx = Vector3::new(du[6 * k], du[6 * k + 1], du[6 * k + 2]);
+                    let th = Vector3::new(du[6 * k + 3], du[6 * k + 4], du[6 * k + 5]);
+                    p.position_m[i] = c.x[i] + dx;
+                    p.orientation[i] = UnitQuaternion::new_normalize(
+                        (UnitQuaternion::from_scaled_axis(th) * c.q[i]).into_inner(),
+                    );
+                    p.velocity_m_s[i] = dx / h_s;
+                    p.angular_velocity_rad_s[i] = th / h_s;
+                }
+                None => {
+                    if p.constraint[i] == Constraint::TopPlaten {
+                        p.position_m[i] = p.initial_position_m[i] - Vector3::z() * u_m;
+                    }
+                    p.velocity_m_s[i] = (p.position_m[i] - c.x[i]) / h_s;
+                    p.angular_velocity_rad_s[i] = Vector3::zeros();
+                }
+            }
+        }
+        self.platens.displacement_m = u_m;
+        self.platens.velocity_m_s = (u_m - c.u_m) / h_s;
+    }
+
+    /// Residual (and, with `lu`, the tangent into its block matrix) at the trial state
+    /// already written by [`Self::set_trial`].
+    fn evaluate(
+        &mut self,
+        layout: &Layout,
+        c: &Committed,
+        du: &[f64],
+        h_s: f64,
+        e: &mut Eval,
+        mut lu: Option<&mut BlockLu>,
+    ) {
+        let n_p = self.particles.len();
+        let n_free = layout.free.len();
+        self.neighbors
+            .update(&self.particles.position_m, &self.particles.radius_m);
+        if let Some(lu) = lu.as_deref_mut() {
+            let mut pairs: Vec<(u32, u32)> = Vec::new();
+            let b = &self.bonds;
+            let coupled = |i: usize, j: usize| -> Option<(u32, u32)> {
+                Some((layout.dof(i)? as u32, layout.dof(j)? as u32))
+            };
+            for (k, &(i, j)) in b.ends.iter().enumerate() {
+                if b.intact[k] {
+                    pairs.extend(coupled(i as usize, j as usize));
+                }
+            }
+            for &(i, j) in &self.neighbors.pairs {
+                pairs.extend(coupled(i as usize, j as usize));
+            }
+            lu.set_pattern(n_free, &pairs);
+        }
+        let theta = |k: usize| Vector3::new(du[6 * k + 3], du[6 * k + 4], du[6 * k + 5]);
+        let g = self.params.gravity_m_s2;
+        let p = &self.particles;
+        e.forces.clear();
+        e.torques.clear();
+        let mut scale: f64 = 0.0;
+        for i in 0..n_p {
+            let f = p.external_force_n[i] - Vector3::z() * (g * p.mass_kg[i]);
+            scale = scale.max(f.norm());
+            e.forces.push(f);
+            e.torques.push(p.external_torque_n_m[i]);
+        }
+        let mut touches = vec![0u32; n_p];
+        // Bonds: the model's law.
+        let b = &self.bonds;
+        e.loads.clear();
+        e.loads.resize(b.len(), LocalLoads::default());
+        e.lengths.clone_from(&b.current_length_m);
+        e.failing = false;
+        for k in 0..b.len() {
+            let (i, j) = (b.ends[k].0 as usize, b.ends[k].1 as usize);
+            if !b.intact[k] {
+                e.lengths[k] = (p.position_m[j] - p.position_m[i]).norm();
+                continue;
+            }
+            touches[i] += 1;
+            touches[j] += 1;
+            let d = bond::deformation(
+                &p.position_m[i],
+                &p.position_m[j],
+                &p.orientation[i],
+                &p.orientation[j],
+                &b.attach_i[k],
+                &b.attach_j[k],
+                b.section[k].length_m,
+            );
+            let loads = b.coefficients[k].local_loads(&d);
+            let s = loads.stresses(b.section[k].radius_m);
+            if fails(
+                &s,
+                b.compressive_strength_pa[k],
+                b.tensile_strength_pa[k],
+                b.shear_strength_pa[k],
+            ) {
+                e.failing = true;
+            }
+            e.loads[k] = loads;
+            e.lengths[k] = d.current_length_m;
+            let a = loads.action(&d.frame);
+            scale = scale.max(a.force_on_j_n.norm());
+            e.forces[i] -= a.force_on_j_n;
+            e.forces[j] += a.force_on_j_n;
+            e.torques[i] += a.moment_on_i_n_m;
+            e.torques[j] += a.moment_on_j_n_m;
+            if let Some(lu) = lu.as_deref_mut() {
+                let mut jac = linearize::bond_jacobian(
+                    &p.position_m[i],
+                    &p.position_m[j],
+                    &p.orientation[i],
+                    &p.orientation[j],
+                    &b.attach_i[k],
+                    &b.attach_j[k],
+                    b.section[k].length_m,
+                    &b.coefficients[k],
+                );
+                // Spatial rotation increments -> unknowns theta: columns times J_l(theta).
+                for (end, part) in [(0usize, i), (1, j)] {
+                    if let Some(f) = layout.dof(part) {
+                        let jl = left_jacobian(&theta(f));
+                        for row in jac.iter_mut() {
+                            let c0 = 6 * end + 3;
+                            let v = Vector3::new(row[c0], row[c0 + 1], row[c0 + 2]);
+                            let w = jl.transpose() * v;
+                            row[c0..c0 + 3].copy_from_slice(w.as_slice());
+                        }
+                    }
+                }
+                lu.add_pair(layout.dof(i), layout.dof(j), &jac);
+            }
+        }
+        // Particle-particle contacts: the model's law through `particle_contact`.
+        let nb = &self.neighbors;
+        e.pp_history.clear();
+        e.pp_history.resize(nb.pairs.len(), Vector3::zeros());
+        for k in 0..nb.pairs.len() {
+            let (i, j) = (nb.pairs[k].0 as usize, nb.pairs[k].1 as usize);
+            let Some(pc) = self.particle_contact(i, j) else {
+                continue;
+            };
+            touches[i] += 1;
+            touches[j] += 1;
+            let mut pair = pc.pair;
+            pair.beta = 0.0;
+            let n = pc.normal;
+            let mut hist = nb.history_m[k];
+            let f = pair.evaluate(
+                pc.overlap_m,
+                &n,
+                &pc.v_rel_m_s,
+                &pc.w_rel_rad_s,
+                &mut hist,
+                h_s,
+            );
+            e.pp_history[k] = hist;
+            scale = scale.max(f.force_on_2_n.norm());
+            let (ri, rj) = (pc.radius_i_m, pc.radius_j_m);
+            e.forces[j] += f.force_on_2_n;
+            e.forces[i] -= f.force_on_2_n;
+            e.torques[j] += (-n * rj).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
+            e.torques[i] += (n * ri).cross(&(-f.tangential_on_2_n)) - f.rolling_torque_on_2_n_m;
+            if let Some(lu) = lu.as_deref_mut() {
+                let zero = Vector3::zeros();
+                let th = |q: usize| layout.dof(q).map_or(zero, theta);
+                let jac = linearize::particle_contact_jacobian(
+                    &pair,
+                    &p.position_m[i],
+                    &p.position_m[j],
+                    &(p.position_m[i] - c.x[i]),
+                    &(p.position_m[j] - c.x[j]),
+                    &th(i),
+                    &th(j),
+                    ri,
+                    rj,
+                    &nb.history_m[k],
+                    h_s,
+                );
+                lu.add_pair(layout.dof(i), layout.dof(j), &jac);
+            }
+        }
+        // Platen contacts: the model's law with `platen_contact_pair`.
+        e.bottom_history.clone_from(&self.platens.bottom_history_m);
+        e.top_history.clone_from(&self.platens.top_history_m);
+        let (mut top, mut bottom) = (0.0, 0.0);
+        if self.platens.enabled {
+            let top_z = self.platens.top_z_m();
+            let bottom_z = self.platens.bottom_z_m;
+            let platen_v = -Vector3::z() * self.platens.velocity_m_s;
+            let dplaten_top = -Vector3::z() * (self.platens.displacement_m - c.u_m);
+            for i in 0..n_p {
+                let mut pair = self.platen_contact_pair(i);
+                pair.beta = 0.0;
+                let r = p.radius_m[i];
+                let z = p.position_m[i].z;
+                let ob = bottom_z - (z - r);
+                let ot = (z + r) - top_z;
+                for (overlap, nz, vp, dplaten, plane, hist) in [
+                    (
+                        ob,
+                        1.0,
+                        Vector3::zeros(),
+                        Vector3::zeros(),
+                        bottom_z,
+                        &mut e.bottom_history[i],
+                    ),
+                    (
+                        ot,
+                        -1.0,
+                        platen_v,
+                        dplaten_top,
+                        top_z,
+                        &mut e.top_history[i],
+                    ),
+                ] {
+                    if overlap <= 0.0 {
+                        *hist = Vector3::zeros();
+                        continue;
+                    }
+                    touches[i] += 1;
+                    let n = Vector3::z() * nz;
+                    let committed = *hist;
+                    let v_rel =
+                        p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r)) - vp;
+                    let f =
+                        pair.evaluate(overlap, &n, &v_rel, &p.angular_velocity_rad_s[i], hist, h_s);
+                    scale = scale.max(f.force_on_2_n.norm());
+                    e.forces[i] += f.force_on_2_n;
+                    e.torques[i] +=
+                        (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
+                    if nz > 0.0 {
+                        bottom += f.force_on_2_n.z;
+                    } else {
+                        top -= f.force_on_2_n.z;
+                    }
+                    if let (Some(lu), Some(k)) = (lu.as_deref_mut(), layout.dof(i)) {
+                        let jac = linearize::platen_contact_jacobian(
+                            &pair,
+                            &p.position_m[i],
+                            &(p.position_m[i] - c.x[i]),
+                            &theta(k),
+                            r,
+                            nz,
+                            plane,
+                            &dplaten,
+                            &committed,
+                            h_s,
+                        );
+                        lu.add_single(k, &jac);
+                    }
+                }
+            }
+        }
+        // Reactions of particles held by the platens (as the explicit force loop).
+        for i in 0..n_p {
+            match p.constraint[i] {
+                Constraint::TopPlaten => top += e.forces[i].z,
+                Constraint::BottomPlaten => bottom -= e.forces[i].z,
+                _ => {}
+            }
+        }
+        e.top_n = top;
+        e.bottom_n = bottom;
+        scale = scale.max(top.abs()).max(bottom.abs());
+        e.scale_n = scale;
+        // Residual over the free particles; pinned ones (held by nothing) excluded.
+        e.r.clear();
+        e.r.resize(6 * n_free, 0.0);
+        e.pinned.clear();
+        let mut norm2 = 0.0;
+        for (k, &i) in layout.free.iter().enumerate() {
+            let pinned = touches[i] == 0;
+            e.pinned.push(pinned);
+            if pinned {
+                continue;
+            }
+            let inv_r = 1.0 / layout.radius_m[k];
+            for a in 0..3 {
+                e.r[6 * k + a] = e.forces[i][a];
+                e.r[6 * k + 3 + a] = e.torques[i][a];
+                norm2 += e.forces[i][a].powi(2) + (e.torques[i][a] * inv_r).powi(2);
+            }
+        }
+        e.norm_n = norm2.sqrt();
+        if let Some(lu) = lu {
+            lu.set_pinned(&e.pinned);
+        }
+    }
+
+    /// Commits the converged trial state of `e` (positions and orientations are already
+    /// in the particles): tangential histories, bond loads, forces, reactions; velocities
+    /// zero.
+    fn commit(&mut self, layout: &Layout, e: &Eval, u_m: f64) {
+        let _ = layout;
+        self.neighbors.history_m.clone_from(&e.pp_history);
+        self.platens.bottom_history_m.clone_from(&e.bottom_history);
+        self.platens.top_history_m.clone_from(&e.top_history);
+        self.bonds.loads.clone_from(&e.loads);
+        self.bonds.current_length_m.clone_from(&e.lengths);
+        self.particles.force_n.clone_from(&e.forces);
+        self.particles.torque_n_m.clone_from(&e.torques);
+        self.platens.top_reaction_n = e.top_n;
+        self.platens.bottom_reaction_n = e.bottom_n;
+        self.platens.displacement_m = u_m;
+        self.zero_velocities();
+    }
+}
+
+/// The mutable state restored after a failed attempt or between bisection solves.
+struct Snapshot {
+    committed: Committed,
+    neighbors: super::neighbor::NeighborList,
+    bottom_history: Vec<Vector3<f64>>,
+    top_history: Vec<Vector3<f64>>,
+    loads: Vec<LocalLoads>,
+    lengths: Vec<f64>,
+    forces: Vec<Vector3<f64>>,
+    torques: Vec<Vector3<f64>>,
+    reactions: (f64, f64),
+}
