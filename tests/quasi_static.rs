@@ -147,3 +147,222 @@ fn stacked_spheres_are_three_hertz_contacts_in_series() {
         }
     }
 }
+
+/// A rigid motion of the unloaded cube (translation by 1 mm and a finite rotation of 1 rad
+/// about a skew axis, as the increment of every particle, platens off) gives zero residual
+/// to round-off: 1e-9 of the force a 1 mm stretch of one bond would give (EA/L * 1 mm =
+/// 170 N). A non-objective bond law (deformation from the world frame, or a rotation update
+/// that is not the exponential map) leaves residuals of order that force.
+#[test]
+fn rigid_motions_give_zero_residual() {
+    let params = Params::default();
+    let s = StructureKind::CubicTetrahedral.build(&params).unwrap();
+    let mut w = World::new(&params, &s).unwrap();
+    w.set_platens_enabled(false);
+    let x: Vec<Vector3<f64>> = w.particles().position_m.clone();
+    let centre = x.iter().sum::<Vector3<f64>>() / x.len() as f64;
+    let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
+    let k_axial = E_B * PI * R_B * R_B / L_B; // EA/L (N/m)
+    for (angle, shift) in [(0.0, 1e-3), (1.0, 0.0), (1.0, 1e-3)] {
+        let rot = nalgebra::Rotation3::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle);
+        let t = Vector3::new(1.0, -0.5, 0.25).normalize() * shift;
+        let mut inc = Vec::new();
+        for p in &x {
+            let moved = centre + rot * (p - centre) + t;
+            inc.extend((moved - p).iter());
+            inc.extend((axis * angle).iter());
+        }
+        let lin = w.quasi_static_linearization(0.0, 1e-3, &inc);
+        let worst = lin.residual.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        println!("rigid motion angle {angle} rad, shift {shift:e} m: max |r| = {worst:.3e}");
+        assert!(worst < 1e-9 * k_axial * 1e-3, "residual {worst:e}");
+    }
+    // The same increment with one particle displaced by 1 um is loaded: the check can fail.
+    let mut inc = vec![0.0; 6 * x.len()];
+    inc[0] = 1e-6;
+    let lin = w.quasi_static_linearization(0.0, 1e-3, &inc);
+    let worst = lin.residual.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(
+        worst > 1e-3 * k_axial * 1e-6,
+        "a deformation must load: {worst:e}"
+    );
+}
+
+/// Central finite differences of the real residual, column by column, against the tangent:
+/// max |K_fd - K| <= 1e-6 max |K| per column block kind (force/torque rows and
+/// translation/rotation columns are scaled by the particle radius to one unit). Steps: 1e-9 m and
+/// 1e-7 rad (truncation ~ (1e-9 / 4e-3)^2 ~ 1e-13, round-off ~ 1e-16 * 10 N / 1e-9 m ~ 1e-6 N/m
+/// against stiffnesses of 1e5 N/m).
+fn check_tangent_against_fd(w: &mut World, u: f64, inc: &[f64], what: &str) {
+    let lin = w.quasi_static_linearization(u, 1e-3, inc);
+    let n = inc.len();
+    let mut worst = 0.0f64;
+    let mut kmax = 0.0f64;
+    let mut fd = vec![0.0; n * n];
+    for c in 0..n {
+        let e = if c % 6 < 3 { 1e-9 } else { 1e-7 };
+        let mut up = inc.to_vec();
+        up[c] += e;
+        let mut dn = inc.to_vec();
+        dn[c] -= e;
+        let rp = w.quasi_static_linearization(u, 1e-3, &up).residual;
+        let rm = w.quasi_static_linearization(u, 1e-3, &dn).residual;
+        for r in 0..n {
+            fd[r * n + c] = -(rp[r] - rm[r]) / (2.0 * e);
+        }
+    }
+    // Unit scaling: rows of torques and columns of rotations by 1/R and R.
+    let scale = |r: usize, c: usize| {
+        let sr = if r % 6 < 3 { 1.0 } else { 1.0 / R };
+        let sc = if c % 6 < 3 { 1.0 } else { 1.0 / R };
+        sr * sc
+    };
+    for r in 0..n {
+        for c in 0..n {
+            kmax = kmax.max((lin.tangent[r * n + c] * scale(r, c)).abs());
+        }
+    }
+    for r in 0..n {
+        for c in 0..n {
+            let d = (fd[r * n + c] - lin.tangent[r * n + c]) * scale(r, c);
+            worst = worst.max(d.abs());
+        }
+    }
+    println!(
+        "{what}: max |K_fd - K| / max |K| = {:.3e} (max |K| {kmax:.3e})",
+        worst / kmax
+    );
+    assert!(
+        worst <= 1e-6 * kmax,
+        "{what}: tangent off by {:e} of max |K|",
+        worst / kmax
+    );
+}
+
+/// A small deterministic pseudo-random sequence in [-1, 1) (no test dependency needed).
+fn lcg(seed: &mut u64) -> f64 {
+    *seed = seed
+        .wrapping_mul(6364136223846793005)
+        .wrapping_add(1442695040888963407);
+    ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+}
+
+/// Bonds: a bent chain of four bonded particles, deformed and finitely rotated at random
+/// (orientations up to ~1 rad, trial rotations up to 0.3 rad so that the exponential map's
+/// Jacobian matters), no platens.
+#[test]
+fn tangent_matches_finite_differences_for_bonds() {
+    let params = Params::default();
+    let centres = vec![
+        Vector3::zeros(),
+        Vector3::new(L_B, 0.0, 0.0),
+        Vector3::new(L_B, L_B, 0.0),
+        Vector3::new(L_B, L_B, L_B),
+    ];
+    let s = Structure {
+        name: "chain".into(),
+        centres_m: centres.clone(),
+        radii_m: vec![R; 4],
+        bonds: Some(vec![(0, 1), (1, 2), (2, 3)]),
+        default_contact_radius_m: 2.15e-3,
+    };
+    let mut w = World::new(&params, &s).unwrap();
+    w.set_platens_enabled(false);
+    let mut seed = 7u64;
+    for trial in 0..3 {
+        // A common finite rotation of up to ~1 rad, plus relative ones of up to 0.02 rad
+        // (bond stresses stay far below the strengths: nothing breaks).
+        let common = nalgebra::UnitQuaternion::from_scaled_axis(
+            Vector3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) * 0.6,
+        );
+        let p = w.particles_mut();
+        for (i, c) in centres.iter().enumerate() {
+            p.position_m[i] =
+                common * c + Vector3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) * 5e-5;
+            p.orientation[i] = nalgebra::UnitQuaternion::from_scaled_axis(
+                Vector3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) * 0.02,
+            ) * common;
+        }
+        w.evaluate_forces();
+        let mut inc = Vec::new();
+        // A common trial rotation of up to 0.3 rad (with the positions rotated along, about
+        // particle 0) plus relative ones of up to 0.01 rad and 20 um.
+        let th = Vector3::new(lcg(&mut seed), lcg(&mut seed), lcg(&mut seed)) * 0.3;
+        let rot = nalgebra::UnitQuaternion::from_scaled_axis(th);
+        let x: Vec<Vector3<f64>> = w.particles().position_m.clone();
+        for xi in &x {
+            let rigid = x[0] + rot * (xi - x[0]) - xi;
+            for k in 0..6 {
+                inc.push(if k < 3 {
+                    rigid[k] + lcg(&mut seed) * 2e-5
+                } else {
+                    th[k - 3] + lcg(&mut seed) * 0.01
+                });
+            }
+        }
+        assert_eq!(w.bonds().intact_count(), 3);
+        check_tangent_against_fd(&mut w, 0.0, &inc, &format!("bond chain, trial {trial}"));
+    }
+}
+
+/// Contacts: two unbonded spheres stacked between the platens at u = 40 um, with committed
+/// tangential histories (opposite lateral loads of 0.1 mu F_n on the spheres, equilibrated), and
+/// trial increments that keep every contact sticking (0.1 um) or make them slide (10 um,
+/// beyond mu F_n / S_t ~ 4 um), with rotations; with and without rolling friction.
+#[test]
+fn tangent_matches_finite_differences_for_contacts() {
+    for rolling in [0.0, 0.05] {
+        let params = Params {
+            rolling_friction: rolling,
+            ..Params::default()
+        };
+        let s = Structure {
+            name: "spheres".into(),
+            centres_m: vec![Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0 * R)],
+            radii_m: vec![R; 2],
+            bonds: Some(vec![]),
+            default_contact_radius_m: 1e-3,
+        };
+        let mut w = World::new(&params, &s).unwrap();
+        let u = 40e-6;
+        converged(w.equilibrate(u, 1e-3).unwrap());
+        let f_n = w.observables().reaction_force_n;
+        // Opposite lateral loads on the two spheres: a net lateral load would drive the
+        // stack's rolling mechanism (both spheres translating, counter-rotating), which
+        // has no equilibrium without rolling resistance.
+        // With rolling friction, only the compressed state: its constant-torque law is
+        // rigid-plastic (set-valued at zero rolling), an equilibrium that needs part of the
+        // rolling resistance is out of Newton's reach (documented in the solver).
+        if rolling == 0.0 {
+            let lateral = Vector3::new(0.03 * f_n, 0.01 * f_n, 0.0);
+            w.particles_mut().external_force_n[1] = lateral;
+            w.particles_mut().external_force_n[0] = -lateral;
+            converged(w.equilibrate(u, 1e-3).unwrap());
+            assert!(w.platens().top_history_m[1].norm() > 0.0);
+        }
+        let mut seed = 11u64;
+        for (what, amp) in [("sticking", 1e-7), ("sliding", 1e-5)] {
+            let mut inc = Vec::new();
+            for _ in 0..2 {
+                for k in 0..6 {
+                    // With rolling friction, rotations of ~1e-2 rad: the rolling torque's
+                    // direction w/|w| curves on the scale |w|, so the finite-difference
+                    // step (1e-7 rad) must be far below it.
+                    let a = if k < 3 {
+                        amp
+                    } else if rolling > 0.0 {
+                        1e-2
+                    } else {
+                        amp / R
+                    };
+                    inc.push(lcg(&mut seed) * a);
+                }
+            }
+            // Keep the normal approach small: the contacts stay closed.
+            inc[2] *= 0.01;
+            inc[8] *= 0.01;
+            let what = format!("stacked spheres, {what}, rolling friction {rolling}");
+            check_tangent_against_fd(&mut w, u + 1e-7, &inc, &what);
+        }
+    }
+}
