@@ -366,3 +366,121 @@ fn tangent_matches_finite_differences_for_contacts() {
         }
     }
 }
+
+/// Bond failure onset (issue 11 item 3): the doublet with its compressive strength lowered
+/// to sigma_c = 10 N / A_b fails when the axial force reaches 10 N, at the SPEC 6.3
+/// displacement u(10 N) = 0.1127 mm (closed form `doublet_u`). The call whose increment
+/// contains it reports the onset within the bisection tolerance (1e-3 of the 2 um
+/// increment, plus the closed form's 1e-9 equilibrium error), leaves the bond intact and
+/// the world at that equilibrium; the explicit solver then breaks it at its first step.
+#[test]
+fn bond_failure_onset_is_found_by_bisection() {
+    let a_b = PI * R_B * R_B;
+    let f_fail = 10.0;
+    let params = Params {
+        bond_compressive_strength_pa: f_fail / a_b,
+        ..Params::default()
+    };
+    let s = StructureKind::Doublet.build(&params).unwrap();
+    let mut w = World::new(&params, &s).unwrap();
+    let u_star = doublet_u(f_fail);
+    assert!((u_star - 0.1127e-3).abs() < 0.0005e-3, "SPEC 6.3 value");
+    let du = 2e-6;
+    let dt = 1e-3;
+    let mut k = 0;
+    let (fraction, u_before, t_before) = loop {
+        k += 1;
+        let u_before = w.platen_displacement_m();
+        let t_before = w.time_s();
+        match w.equilibrate(k as f64 * du, dt).unwrap() {
+            QuasiStaticOutcome::Converged(_) => assert!(k < 100, "no failure found"),
+            QuasiStaticOutcome::BondFailureOnset { fraction, .. } => {
+                break (fraction, u_before, t_before)
+            }
+        }
+    };
+    let o = w.observables();
+    let u_onset = u_before + fraction * du;
+    println!(
+        "onset at fraction {fraction:.5} of the increment: u = {u_onset:.6e} m (closed form \
+         {u_star:.6e} m), F = {:.6} N",
+        o.reaction_force_n
+    );
+    assert!(fraction > 0.0 && fraction <= 1.0);
+    assert!((u_onset - u_star).abs() <= 1e-3 * du + 1e-9 * u_star);
+    assert!((o.applied_displacement_m - u_onset).abs() < 1e-15);
+    assert!((w.time_s() - (t_before + fraction * dt)).abs() < 1e-15);
+    assert_eq!(
+        o.intact_bonds, 1,
+        "the quasi-static solver never breaks a bond"
+    );
+    assert_eq!(o.kinetic_energy_j, 0.0);
+    // Past the strength by at most the bisection tolerance.
+    let sigma = o.max_compressive_bond_stress_pa;
+    let strength = f_fail / a_b;
+    assert!(
+        sigma > strength && sigma < strength * (1.0 + 1e-3),
+        "sigma {sigma:e}"
+    );
+    // The explicit solver continues from this state and breaks the bond at once.
+    let dt_explicit = w.time_step_s();
+    w.advance(
+        dt_explicit,
+        &agglomerate_fmu::model::PlatenPath::LinearTo {
+            displacement_m: u_onset + 2e-3 * dt_explicit,
+        },
+    )
+    .unwrap();
+    assert_eq!(w.observables().intact_bonds, 0);
+}
+
+/// Work per call on the cube and on spherical_random (seed 1), 0 -> 1 mm in 500 calls.
+/// Prints wall time per call and Newton iterations per call (no assertion on time).
+/// `cargo test --release --test quasi_static -- --ignored --nocapture`
+#[test]
+#[ignore]
+fn bench_quasi_static_ramp() {
+    for name in ["cubic_tetrahedral", "spherical_random"] {
+        let params = Params {
+            seed: 1,
+            ..Params::default()
+        };
+        let s = StructureKind::parse(name, None)
+            .unwrap()
+            .build(&params)
+            .unwrap();
+        let mut w = World::new(&params, &s).unwrap();
+        let steps = 500;
+        let (mut newton, mut fact, mut evals, mut fact_s) = (0, 0, 0, 0.0);
+        let (mut solve_s, mut tangent_s) = (0.0, 0.0);
+        let t0 = std::time::Instant::now();
+        for k in 1..=steps {
+            let u = 1e-3 * k as f64 / steps as f64;
+            let r = converged(w.equilibrate(u, 1e-3).unwrap());
+            newton += r.newton_iterations;
+            fact += r.factorizations;
+            evals += r.residual_evaluations;
+            fact_s += r.factorization_time_s;
+            solve_s += r.solve_time_s;
+            tangent_s += r.tangent_time_s;
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        println!(
+            "{name}: {} particles, F(1 mm) = {:.4} N; {:.1} us per call, {:.2} Newton \
+             iterations and {:.2} residual evaluations per call, {fact} factorisations \
+             ({:.1} us each)",
+            w.particles().len(),
+            w.observables().reaction_force_n,
+            wall / steps as f64 * 1e6,
+            newton as f64 / steps as f64,
+            evals as f64 / steps as f64,
+            fact_s / fact.max(1) as f64 * 1e6,
+        );
+        println!(
+            "  per call: solves {:.1} us, tangent assembly {:.1} us, factorisations {:.1} us",
+            solve_s / steps as f64 * 1e6,
+            tangent_s / steps as f64 * 1e6,
+            fact_s / steps as f64 * 1e6,
+        );
+    }
+}

@@ -38,8 +38,9 @@
 //! external or platen reaction force magnitude of the evaluation), an increment has
 //! converged when ||r|| <= [`TOL_RESIDUAL`] F and the energy of the last Newton correction
 //! du, |du . r| <= [`TOL_ENERGY`] F r_p (r_p the largest particle radius). With
-//! `TOL_RESIDUAL = 1e-9` the equilibrium error of every force is far below 0.05 % of the
-//! force (about 1e-9 of it).
+//! `TOL_RESIDUAL = 1e-8` the out-of-balance force on any particle is at most 1e-8 of the
+//! largest force, so the reaction and the bond loads are in error by about that fraction:
+//! far below the 0.05 % the comparison with the explicit solver asks for.
 //!
 //! # Newton strategy
 //! The last factorisation is kept (also across calls) and reused while the residual
@@ -91,7 +92,7 @@ use linearize::left_jacobian;
 use sparse::BlockLu;
 
 /// Relative residual tolerance: ||r|| <= TOL_RESIDUAL * force scale.
-pub const TOL_RESIDUAL: f64 = 1e-9;
+pub const TOL_RESIDUAL: f64 = 1e-8;
 /// Energy tolerance: |du . r| <= TOL_ENERGY * force scale * particle radius.
 pub const TOL_ENERGY: f64 = 1e-14;
 /// Newton iterations per (sub-)increment before it is halved.
@@ -124,6 +125,10 @@ pub struct QuasiStaticReport {
     pub residual_evaluations: u32,
     /// Symbolic factorisations (a new sparsity pattern).
     pub symbolic_factorizations: u32,
+    /// Wall time spent in the triangular solves with the factorisation (s).
+    pub solve_time_s: f64,
+    /// Wall time spent assembling tangents (s).
+    pub tangent_time_s: f64,
 }
 
 /// How a quasi-static call ended.
@@ -161,6 +166,9 @@ pub struct Cache {
     /// Last converged increment per free particle (dx, theta) and its platen increment.
     last_increment: Vec<f64>,
     last_platen_increment_m: f64,
+    /// The converged increment before the last one (for the quadratic predictor).
+    previous_increment: Vec<f64>,
+    previous_platen_increment_m: f64,
     last_free: Vec<usize>,
 }
 
@@ -282,6 +290,9 @@ impl World {
         while hi - lo > ONSET_FRACTION_TOLERANCE {
             let mid = 0.5 * (lo + hi);
             self.restore(&start);
+            // The solves of the bisection all start from the call's state: the last one,
+            // scaled, is the predictor (not a path of two increments).
+            cache.previous_increment.clear();
             let u = u0 + mid * (displacement_m - u0);
             if self.solve_to(cache, &layout, u0, u, mid * duration_s, &mut report)? {
                 hi = mid;
@@ -463,6 +474,7 @@ impl World {
                     step *= 0.5;
                     // The extrapolation may be what failed: predict nothing after a cut.
                     cache.last_increment.clear();
+                    cache.previous_increment.clear();
                 }
             }
         }
@@ -482,15 +494,27 @@ impl World {
     ) -> Attempt {
         let n = 6 * layout.free.len();
         let du_platen = u_m - c.u_m;
-        // Predictor: the last converged increment, scaled to this platen increment.
+        // Predictor: the path of the last two converged increments extrapolated to this
+        // platen increment, quadratically in the platen displacement (linearly with one).
         let mut du = vec![0.0; n];
-        if cache.last_free == layout.free
-            && cache.last_increment.len() == n
-            && cache.last_platen_increment_m != 0.0
-        {
-            let s = du_platen / cache.last_platen_increment_m;
-            for (d, l) in du.iter_mut().zip(&cache.last_increment) {
-                *d = s * l;
+        let (a, b) = (
+            cache.last_platen_increment_m,
+            cache.previous_platen_increment_m,
+        );
+        if cache.last_free == layout.free && cache.last_increment.len() == n && a != 0.0 {
+            let s = du_platen;
+            if cache.previous_increment.len() == n && b != 0.0 && (a + b) != 0.0 {
+                // Quadratic through (0, 0), (-a, -d1), (-a - b, -d1 - d2), at s (Lagrange).
+                let w1 = s * (s + a + b) / (a * b);
+                let w2 = s * (s + a) / ((a + b) * b);
+                for k in 0..n {
+                    let (d1, d2) = (cache.last_increment[k], cache.previous_increment[k]);
+                    du[k] = w1 * d1 - w2 * (d1 + d2);
+                }
+            } else {
+                for (d, l) in du.iter_mut().zip(&cache.last_increment) {
+                    *d = s / a * l;
+                }
             }
         }
         let r_p = layout.radius_m.iter().cloned().fold(0.0, f64::max);
@@ -517,13 +541,8 @@ impl World {
             let tol_e = TOL_ENERGY * e.scale_n.max(1e-12) * r_p;
             let small = e.norm_n <= tol_r;
             if small && (last_energy <= tol_e || e.norm_n <= 1e-3 * tol_r) {
-                if du_platen != 0.0 {
-                    cache.last_increment.clone_from(&du);
-                    cache.last_platen_increment_m = du_platen;
-                    cache.last_free.clone_from(&layout.free);
-                }
                 report.residual_evaluations += evals.get();
-                return Attempt::Converged;
+                return converged_at(cache, layout, &du, du_platen);
             }
             if it == MAX_ITERATIONS || !e.norm_n.is_finite() {
                 break;
@@ -534,7 +553,9 @@ impl World {
                 attempts += 1;
                 if need_refactor {
                     let mut t = Eval::default();
+                    let t0 = Instant::now();
                     eval_at(self, &du, &mut t, Some(&mut cache.lu));
+                    report.tangent_time_s += t0.elapsed().as_secs_f64();
                     let t0 = Instant::now();
                     let ok = cache.lu.factor(report);
                     report.factorization_time_s += t0.elapsed().as_secs_f64();
@@ -555,8 +576,17 @@ impl World {
                         step[6 * k..6 * k + 6].fill(0.0);
                     }
                 }
+                let t0 = Instant::now();
                 cache.lu.solve(&mut step);
+                report.solve_time_s += t0.elapsed().as_secs_f64();
                 let energy = step.iter().zip(&e.r).map(|(a, b)| a * b).sum::<f64>().abs();
+                if small && energy <= tol_e {
+                    // The residual is within tolerance and the correction it asks for has
+                    // negligible energy: converged at the current iterate (the world holds
+                    // it and `e` its evaluation).
+                    report.residual_evaluations += evals.get();
+                    return converged_at(cache, layout, &du, du_platen);
+                }
                 let norm_old = e.norm_n;
                 let mut alpha = 1.0;
                 let mut accepted = false;
@@ -589,7 +619,8 @@ impl World {
                 last_energy = alpha * energy;
                 let rate = e.norm_n / norm_old;
                 fresh = false;
-                if rate > REUSE_RATE {
+                // A slow contraction matters only while the residual is not yet small.
+                if rate > REUSE_RATE && e.norm_n > TOL_RESIDUAL * e.scale_n {
                     need_refactor = true;
                 }
                 break;
@@ -917,6 +948,19 @@ impl World {
         self.platens.displacement_m = u_m;
         self.zero_velocities();
     }
+}
+
+/// Records a converged increment for the predictor.
+fn converged_at(cache: &mut Cache, layout: &Layout, du: &[f64], du_platen: f64) -> Attempt {
+    if du_platen != 0.0 {
+        std::mem::swap(&mut cache.previous_increment, &mut cache.last_increment);
+        cache.previous_platen_increment_m = cache.last_platen_increment_m;
+        cache.last_increment.clear();
+        cache.last_increment.extend_from_slice(du);
+        cache.last_platen_increment_m = du_platen;
+        cache.last_free.clone_from(&layout.free);
+    }
+    Attempt::Converged
 }
 
 /// The mutable state restored after a failed attempt or between bisection solves.
