@@ -1,17 +1,22 @@
 //! The tangent as a sparse matrix of 6x6 blocks (one block row and column per free
-//! particle) and its LU factorisation by faer, keeping the symbolic factorisation while the
-//! block pattern does not change and the numeric one for reuse (modified Newton).
+//! particle) and its LU factorisation by faer (COLAMD ordering, partial pivoting), keeping
+//! the symbolic factorisation while the block pattern does not change, the numeric one for
+//! reuse (modified Newton), and the work buffers of both (no allocation per factorisation
+//! or solve).
 
 use std::collections::HashMap;
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Lu, SymbolicLu};
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::lu::{
+    factorize_symbolic_lu, LuRef, LuSymbolicParams, NumericLu, SymbolicLu,
+};
+use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par};
 
 use super::{QuasiStaticReport, REGULARISATION};
 
 /// Block-sparse tangent and its factorisation.
-#[derive(Default)]
 pub struct BlockLu {
     n_blocks: usize,
     /// Block keys (row, col), sorted by (col, row).
@@ -27,8 +32,40 @@ pub struct BlockLu {
     row_idx: Vec<usize>,
     values: Vec<f64>,
     symbolic: Option<SymbolicLu<usize>>,
-    lu: Option<Lu<usize, f64>>,
+    numeric: NumericLu<usize, f64>,
+    /// A valid numeric factorisation is in `numeric`.
+    factored: bool,
+    factor_scratch: Option<MemBuffer>,
+    solve_scratch: Option<MemBuffer>,
 }
+
+impl Default for BlockLu {
+    fn default() -> Self {
+        Self {
+            n_blocks: 0,
+            keys: Vec::new(),
+            index: HashMap::new(),
+            rank: Vec::new(),
+            col_start: Vec::new(),
+            blocks: Vec::new(),
+            pinned: Vec::new(),
+            col_ptr: Vec::new(),
+            row_idx: Vec::new(),
+            values: Vec::new(),
+            symbolic: None,
+            numeric: NumericLu::new(),
+            factored: false,
+            factor_scratch: None,
+            solve_scratch: None,
+        }
+    }
+}
+
+/// faer's choice between its simplicial and supernodal LU: supernodal always. Measured on
+/// the cube's tangent (546 unknowns): 2.5-2.7 ms per numeric factorisation against 9-10 ms
+/// with faer's automatic choice and 15 ms simplicial; no measurable difference on
+/// spherical_random (720 unknowns).
+const SUPERNODAL: SupernodalThreshold = SupernodalThreshold::FORCE_SUPERNODAL;
 
 impl BlockLu {
     /// Sets the block pattern: the diagonal of `n_blocks` and both blocks of every pair
@@ -75,6 +112,7 @@ impl BlockLu {
             self.values = vec![0.0; self.row_idx.len()];
             self.keys = keys;
             self.symbolic = None;
+            self.factored = false;
         }
         self.blocks.clear();
         self.blocks.resize(self.keys.len(), [0.0; 36]);
@@ -125,7 +163,7 @@ impl BlockLu {
 
     /// Whether a factorisation for `n` unknowns is kept.
     pub fn is_factored(&self, n: usize) -> bool {
-        self.lu.is_some() && 6 * self.n_blocks == n
+        self.factored && 6 * self.n_blocks == n
     }
 
     /// Factorises the assembled tangent plus the regularisation (module docs); false for a
@@ -172,45 +210,62 @@ impl BlockLu {
                 }
             }
         }
+        self.factored = false;
         if !self.values.iter().all(|v| v.is_finite()) {
-            self.lu = None;
             return false;
         }
         let n = 6 * self.n_blocks;
         let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
         if self.symbolic.is_none() {
-            match SymbolicLu::try_new(sym) {
+            let params = LuSymbolicParams {
+                supernodal_flop_ratio_threshold: SUPERNODAL,
+                ..Default::default()
+            };
+            match factorize_symbolic_lu(sym, params) {
                 Ok(s) => {
+                    self.factor_scratch = Some(MemBuffer::new(
+                        s.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
+                    ));
+                    self.solve_scratch =
+                        Some(MemBuffer::new(s.solve_in_place_scratch::<f64>(1, Par::Seq)));
                     self.symbolic = Some(s);
                     report.symbolic_factorizations += 1;
                 }
-                Err(_) => {
-                    self.lu = None;
-                    return false;
-                }
+                Err(_) => return false,
             }
         }
-        let Some(symbolic) = self.symbolic.clone() else {
+        let (Some(symbolic), Some(scratch)) = (&self.symbolic, &mut self.factor_scratch) else {
             return false;
         };
         let mat = SparseColMatRef::new(sym, &self.values);
-        match Lu::try_new_with_symbolic(symbolic, mat) {
-            Ok(lu) => {
-                self.lu = Some(lu);
-                true
-            }
-            Err(_) => {
-                self.lu = None;
-                false
-            }
-        }
+        self.factored = symbolic
+            .factorize_numeric_lu(
+                &mut self.numeric,
+                mat,
+                Par::Seq,
+                MemStack::new(scratch),
+                Default::default(),
+            )
+            .is_ok();
+        self.factored
     }
 
     /// Solves K x = rhs in place with the kept factorisation.
-    pub fn solve(&self, rhs: &mut [f64]) {
-        if let Some(lu) = &self.lu {
-            lu.solve_in_place(faer::ColMut::from_slice_mut(rhs));
+    pub fn solve(&mut self, rhs: &mut [f64]) {
+        if !self.factored {
+            return;
         }
+        let (Some(symbolic), Some(scratch)) = (&self.symbolic, &mut self.solve_scratch) else {
+            return;
+        };
+        let n = rhs.len();
+        let lu = LuRef::new_unchecked(symbolic, &self.numeric);
+        lu.solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(rhs, n, 1),
+            Par::Seq,
+            MemStack::new(scratch),
+        );
     }
 
     /// The assembled tangent (no regularisation) as a dense row-major n x n matrix.
