@@ -159,6 +159,10 @@ fn rigid_motions_give_zero_residual() {
     let s = StructureKind::CubicTetrahedral.build(&params).unwrap();
     let mut w = World::new(&params, &s).unwrap();
     w.set_platens_enabled(false);
+    // Start from a finitely rotated committed state (orientations not the identity), so
+    // that a body-frame orientation update q_c exp(theta) differs from the spatial one.
+    let q0 = nalgebra::UnitQuaternion::from_scaled_axis(Vector3::new(0.4, 0.7, -0.2));
+    w.rotate_rigidly(&q0, &Vector3::zeros());
     let x: Vec<Vector3<f64>> = w.particles().position_m.clone();
     let centre = x.iter().sum::<Vector3<f64>>() / x.len() as f64;
     let axis = Vector3::new(0.3, -0.5, 0.8).normalize();
@@ -483,4 +487,38 @@ fn bench_quasi_static_ramp() {
             fact_s / steps as f64 * 1e6,
         );
     }
+}
+
+/// Singular case: a free particle held by nothing (no bond, no contact: here one floating
+/// beside a compressed doublet, with an external force on it that nothing balances) keeps
+/// its position and orientation, and the rest still reaches its equilibrium (the doublet's
+/// closed form to 1e-6).
+#[test]
+fn a_particle_held_by_nothing_keeps_its_place() {
+    let params = Params::default();
+    let gap = 0.25e-3;
+    let centres = vec![
+        Vector3::zeros(),
+        Vector3::new(0.0, 0.0, 2.0 * R + gap),
+        Vector3::new(20e-3, 0.0, R + 0.5 * gap),
+    ];
+    let s = Structure {
+        name: "doublet and a loose particle".into(),
+        centres_m: centres.clone(),
+        radii_m: vec![R; 3],
+        bonds: Some(vec![(0, 1)]),
+        default_contact_radius_m: 2.15e-3,
+    };
+    let mut w = World::new(&params, &s).unwrap();
+    w.take_warnings();
+    w.particles_mut().external_force_n[2] = Vector3::new(1.0, 0.0, 0.0);
+    for k in 1..=10 {
+        let u = 0.1e-3 * k as f64 / 10.0;
+        converged(w.equilibrate(u, 1e-3).unwrap());
+    }
+    let p = w.particles();
+    assert_eq!(p.position_m[2], centres[2]);
+    assert_eq!(p.orientation[2], nalgebra::UnitQuaternion::identity());
+    let o = w.observables();
+    assert!(rel(doublet_u(o.reaction_force_n), 0.1e-3) < 1e-6);
 }
