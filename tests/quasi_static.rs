@@ -438,8 +438,9 @@ fn bond_failure_onset_is_found_by_bisection() {
     assert_eq!(w.observables().intact_bonds, 0);
 }
 
-/// Work per call on the cube and on spherical_random (seed 1), 0 -> 1 mm in 500 calls.
-/// Prints wall time per call and Newton iterations per call (no assertion on time).
+/// Work per call on the cube and on spherical_random (seed 1), 0 -> 1 mm in 500 calls, and
+/// the explicit solver on the same ramp at 2 mm/s in the same run. Prints wall times, Newton
+/// iterations per call and factorisation times (no assertion on time).
 /// `cargo test --release --test quasi_static -- --ignored --nocapture`
 #[test]
 #[ignore]
@@ -469,6 +470,24 @@ fn bench_quasi_static_ramp() {
             tangent_s += r.tangent_time_s;
         }
         let wall = t0.elapsed().as_secs_f64();
+        // The same ramp with the explicit solver at 2 mm/s (the reference rate), same run.
+        let mut ex = World::new(&params, &s).unwrap();
+        let t1 = std::time::Instant::now();
+        for k in 1..=steps {
+            let u = 1e-3 * k as f64 / steps as f64;
+            ex.advance(
+                1e-3,
+                &agglomerate_fmu::model::PlatenPath::LinearTo { displacement_m: u },
+            )
+            .unwrap();
+        }
+        let wall_explicit = t1.elapsed().as_secs_f64();
+        println!(
+            "{name}: explicit 0 -> 1 mm at 2 mm/s {wall_explicit:.3} s (F(1 mm) = {:.4} N), \
+             quasi-static {wall:.3} s: {:.1}x",
+            ex.observables().reaction_force_n,
+            wall_explicit / wall
+        );
         println!(
             "{name}: {} particles, F(1 mm) = {:.4} N; {:.1} us per call, {:.2} Newton \
              iterations and {:.2} residual evaluations per call, {fact} factorisations \

@@ -100,7 +100,7 @@ pub const MAX_ITERATIONS: u32 = 30;
 /// Halvings of an increment in a row before giving up.
 pub const MAX_CUTS: u32 = 12;
 /// A kept factorisation is reused while ||r_new|| <= REUSE_RATE ||r_old||.
-pub const REUSE_RATE: f64 = 0.2;
+pub const REUSE_RATE: f64 = 0.5;
 /// Halvings of a Newton step that increases the residual.
 pub const LINE_SEARCH_HALVINGS: u32 = 6;
 /// Tangent-only regularisation relative to the mean diagonal stiffness.
