@@ -71,7 +71,9 @@ fn doublet_matches_the_closed_form() {
             );
         }
         assert!(err < 1e-6, "u = {u:e}: F = {f}, u(F) = {:e}", doublet_u(f));
-        assert!(rel(o.bottom_reaction_force_n, f) < 1e-8);
+        // The platens' reactions differ by the sum of the z residuals of the two particles:
+        // at most sqrt(2) times the solver tolerance 1e-8 of the force scale (here F).
+        assert!(rel(o.bottom_reaction_force_n, f) < 1.5e-8);
     }
     assert!((w.time_s() - 0.5).abs() < 1e-12);
 }
@@ -140,7 +142,11 @@ fn stacked_spheres_are_three_hertz_contacts_in_series() {
             2.0 * hertz_overlap(f, e_star_platen(), R) + hertz_overlap(f, e_star_pp(), 0.5 * R);
         println!("u = {u:.1e} m: F = {f:.6} N, closed-form u(F) = {expect:.6e} m");
         assert!(rel(expect, u) < 1e-6, "u(F) = {expect:e} vs u = {u:e}");
-        assert!(rel(o.bottom_reaction_force_n, f) < 1e-8, "platens disagree");
+        // At most sqrt(2) times the solver tolerance 1e-8 (two particles' z residuals).
+        assert!(
+            rel(o.bottom_reaction_force_n, f) < 1.5e-8,
+            "platens disagree"
+        );
         // No spin was driven: orientations stay the identity.
         for q in &w.particles().orientation {
             assert!(q.angle() < 1e-9, "spun by {}", q.angle());
