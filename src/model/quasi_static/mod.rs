@@ -68,6 +68,21 @@
 //!   the tangent by 1e-8 of its diagonal, which only slows Newton's quadratic convergence
 //!   imperceptibly.
 //!
+//! # Limitations
+//! - The rolling friction option (constant directional torque -mu_r R* F_n w/|w|) is
+//!   rigid-plastic: at zero relative rolling its torque is set-valued. The residual uses it
+//!   exactly as the explicit law (w = theta_rel / h) and the tangent differentiates it, but
+//!   an equilibrium that needs only part of the rolling resistance is out of Newton's reach;
+//!   the call then fails with [`ModelError::QuasiStaticNotConverged`].
+//! - A mechanism that a load drives (e.g. two unbonded spheres stacked between the platens
+//!   under a net lateral load: they roll like a ball bearing) has no static equilibrium:
+//!   same error.
+//! - External forces and gravity are applied in full in every sub-increment (only the
+//!   platen displacement is cut).
+//! - The work buffers and the kept factorisation are not state: a cloned or deserialised
+//!   world starts with an empty cache (its first call factorises anew; results agree within
+//!   the tolerance).
+//!
 //! # Bond failure
 //! When the equilibrium at the end of an increment has a bond past its strength (the
 //! explicit solver's `fails` test), the increment is bisected from the call's start state
