@@ -60,6 +60,40 @@ pub fn documentation_html() -> String {
         format_real(REFERENCE_LOADING_RATE_M_S),
         format_real(REFERENCE_LOADING_RATE_M_S),
     );
+    let _ = writeln!(h, "<h2>Solvers</h2>");
+    let _ = writeln!(
+        h,
+        "<p>The <code>solver</code> parameter (fixed, start <code>explicit</code>) chooses how \
+         <code>fmi2DoStep</code> reaches the end of a communication step; inputs and outputs \
+         are the same for both. <code>explicit</code> integrates the particle motion in time \
+         through the step (dynamics, elastic waves, rate effects, breakage as it unfolds). \
+         <code>quasi_static</code> solves, once per step, the static equilibrium of every free \
+         particle (three translations and three rotations each) for the platen position at \
+         the end of the step, with the same force laws (Newton-Raphson on the consistent \
+         tangent, automatic sub-increments, tangential contact histories committed only when \
+         an increment converges): <code>kinetic_energy</code> is 0 and \
+         <code>applied_displacement</code> equals the commanded value at the end of every \
+         step, and the answer does not depend on the platen speed or the step size. Use it for \
+         rate-independent answers in the elastic range and for large agglomerates; use \
+         <code>explicit</code> for impacts, breakage dynamics and rate effects. Any other value \
+         is refused by <code>fmi2SetString</code>, naming the allowed ones.</p>\
+         <p>When a quasi-static step would take a bond past its strength, the FMU finds the \
+         onset within the step, logs the switch (status <code>fmi2OK</code>, category \
+         <code>logStatusWarning</code>, so it is shown even with <code>loggingOn = false</code>: \
+         the platen displacement and time of the onset), and integrates the rest of the step \
+         explicitly from that equilibrium (velocities zero) on a linear ramp to the step's end \
+         position; the instance then stays <code>explicit</code> for the rest of the run. \
+         The active solver is part of the FMU state (<code>fmi2GetFMUstate</code>, \
+         serialization); <code>fmi2Reset</code> returns to the parameter's value.</p>\
+         <p><code>max_platen_speed</code> does not apply to quasi-static steps (an equilibrium \
+         has no dynamics: a jump of <code>platen_displacement</code> is only a larger \
+         increment); it applies again after the switch to explicit, and a quasi-static step \
+         in which a bond failure begins and whose explicit rest would move the platen faster \
+         than the limit is refused with <code>fmi2Error</code>, nothing changed. At \
+         <code>fmi2Terminate</code> the quasi-static solver's counters (steps, Newton \
+         iterations, sub-increments, factorisations and the time per factorisation) are \
+         logged (category <code>logEvents</code>).</p>"
+    );
     let _ = writeln!(h, "<h2>Structures</h2>");
     let _ = writeln!(
         h,

@@ -36,7 +36,8 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
-use crate::model::{ModelError, Params, PlatenPath, World};
+use crate::model::params::Solver;
+use crate::model::{ModelError, Params, PlatenPath, QuasiStaticOutcome, QuasiStaticReport, World};
 use crate::structure::StructureKind;
 
 use super::logging::{LogCategory, LogFilter, LogRecord, Status};
@@ -88,6 +89,10 @@ pub struct ModelState {
     /// initialization mode, the simulated one afterwards.
     pub(super) world: Option<World>,
     pub(super) export: ExportProgress,
+    /// The solver `fmi2DoStep` uses now: the `solver` parameter from
+    /// `fmi2ExitInitializationMode` on, until a quasi-static step reaches the onset of a bond
+    /// failure, after which it is [`Solver::Explicit`] for the rest of the run.
+    pub(super) active_solver: Solver,
 }
 
 impl ModelState {
@@ -103,9 +108,63 @@ impl ModelState {
             stop_time_s: None,
             world: None,
             export: ExportProgress::default(),
+            active_solver: Solver::default(),
         }
     }
 }
+
+/// Totals of the quasi-static solver's counters over the run of an instance (since
+/// instantiation or `fmi2Reset`), logged at `fmi2Terminate`. Diagnostics, not FMU state: a
+/// restored FMU state does not roll them back.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct QuasiStaticStats {
+    /// Communication steps solved by `equilibrate` (including the one that found a failure
+    /// onset).
+    pub steps: u64,
+    /// Newton iterations over all steps.
+    pub newton_iterations: u64,
+    /// Sub-increments over all steps.
+    pub sub_increments: u64,
+    /// Factorisations of the tangent over all steps.
+    pub factorizations: u64,
+    /// Wall time spent in the factorisations (s).
+    pub factorization_time_s: f64,
+}
+
+impl QuasiStaticStats {
+    fn add(&mut self, r: &QuasiStaticReport) {
+        self.steps += 1;
+        self.newton_iterations += u64::from(r.newton_iterations);
+        self.sub_increments += u64::from(r.sub_increments);
+        self.factorizations += u64::from(r.factorizations);
+        self.factorization_time_s += r.factorization_time_s;
+    }
+
+    /// The line logged at `fmi2Terminate` (the benchmark reads it).
+    pub fn summary(&self) -> String {
+        let per = |n: u64| n as f64 / self.steps.max(1) as f64;
+        let per_factorization_s = self.factorization_time_s / self.factorizations.max(1) as f64;
+        format!(
+            "quasi_static solver: {} steps, {} Newton iterations ({:.2} per step), {} \
+             sub-increments ({:.2} per step), {} factorisations ({:.2} per step), {:.3e} s per \
+             factorisation ({:.3e} s in all)",
+            self.steps,
+            self.newton_iterations,
+            per(self.newton_iterations),
+            self.sub_increments,
+            per(self.sub_increments),
+            self.factorizations,
+            per(self.factorizations),
+            per_factorization_s,
+            self.factorization_time_s
+        )
+    }
+}
+
+/// The start of the message logged when a quasi-static run switches to explicit at a bond
+/// failure onset (status fmi2OK, category `logStatusWarning`); the harness prints messages
+/// with it like warnings.
+pub const SOLVER_SWITCH_PREFIX: &str = "solver: ";
 
 /// Largest number of DEM time steps one `fmi2DoStep` may take; a longer communication step
 /// is refused (it would block the caller for hours, or forever for an absurd step size).
@@ -126,6 +185,8 @@ pub struct Instance {
     /// call, rebuilt between calls when `threads` changed, joined when the instance is
     /// dropped).
     pub(super) pool: Option<Arc<InstancePool>>,
+    /// Counters of the quasi-static solver (not state, see [`QuasiStaticStats`]).
+    pub(super) quasi_static_stats: QuasiStaticStats,
 }
 
 impl Instance {
@@ -140,6 +201,7 @@ impl Instance {
             pending_logs: Vec::new(),
             fmu_states: BTreeMap::new(),
             pool: None,
+            quasi_static_stats: QuasiStaticStats::default(),
         }
     }
 
@@ -178,9 +240,25 @@ impl Instance {
         self.fmu_states.len()
     }
 
+    /// The solver `fmi2DoStep` uses now (the `solver` parameter until a quasi-static run
+    /// switched to explicit at a bond failure onset).
+    pub fn active_solver(&self) -> Solver {
+        self.model.active_solver
+    }
+
+    /// The quasi-static solver's counters since instantiation or reset.
+    pub fn quasi_static_stats(&self) -> QuasiStaticStats {
+        self.quasi_static_stats
+    }
+
     /// Queues a message if its category is on. `All` is never used as a message category.
     pub fn log(&mut self, status: Status, message: impl Into<String>) {
-        let category = LogCategory::for_status(status);
+        self.log_in(status, LogCategory::for_status(status), message);
+    }
+
+    /// Queues a message of `status` in `category` if that category is on (an `fmi2OK`
+    /// message the host should see like a warning goes to `logStatusWarning`).
+    pub fn log_in(&mut self, status: Status, category: LogCategory, message: impl Into<String>) {
         if self.log_filter.is_on(category) {
             self.pending_logs.push(LogRecord {
                 status,
@@ -394,15 +472,21 @@ impl Instance {
             s.ensure_world()
                 .map_err(|e| FmiError::refused(format!("cannot build the model: {e}")))?;
             s.model.export = s.start_export().map_err(FmiError::refused)?;
+            s.model.active_solver = s.model.params.solver;
             s.model.state = State::StepComplete;
             Ok(())
         })
     }
 
     /// `fmi2Terminate`: writes the final VTK frame if the state has moved on since the last
-    /// one, and logs the bond tables whose displacement was never reached.
+    /// one, and logs the bond tables whose displacement was never reached and (logEvents)
+    /// the quasi-static solver's counters if it ran.
     pub fn terminate(&mut self) -> FmiResult<()> {
         self.call(FmiFunction::Terminate, |s| {
+            if s.quasi_static_stats.steps > 0 {
+                let summary = s.quasi_static_stats.summary();
+                s.log(Status::Ok, summary);
+            }
             s.finish_exports()
                 .map_err(|e| FmiError::failed(format!("the final export failed: {e}")))?;
             s.model.state = State::Terminated;
@@ -416,6 +500,7 @@ impl Instance {
     pub fn reset(&mut self) -> FmiResult<()> {
         self.call(FmiFunction::Reset, |s| {
             s.model = ModelState::new();
+            s.quasi_static_stats = QuasiStaticStats::default();
             s.log(Status::Ok, "reset to the state after instantiation");
             Ok(())
         })
@@ -477,12 +562,15 @@ impl Instance {
                 },
             };
             // Runs on the instance's pool already (see `call`).
-            let world = s
-                .model
-                .world
-                .as_mut()
-                .ok_or_else(|| FmiError::failed("no world (internal error)"))?;
-            let result = world.advance(h, &path);
+            let result = match s.model.active_solver {
+                Solver::Explicit => s
+                    .model
+                    .world
+                    .as_mut()
+                    .ok_or_else(|| FmiError::failed("no world (internal error)"))?
+                    .advance(h, &path),
+                Solver::QuasiStatic => s.quasi_static_step(tc, h, &path)?,
+            };
             match result {
                 Ok(()) => {}
                 // Refused before any integration step: nothing changed.
@@ -516,6 +604,107 @@ impl Instance {
                 ))
             })
         })
+    }
+
+    /// One communication step of the quasi-static solver: the equilibrium at the end of the
+    /// step's platen path (the same end as the explicit path: the set value, or the Taylor
+    /// polynomial's end). The speed guard does not apply to it (an equilibrium has no
+    /// dynamics: a jump of the input is a larger increment, nothing else). At a bond failure
+    /// onset the instance switches to explicit and integrates the rest of the step, from the
+    /// onset (equilibrium, velocities zero) on a linear ramp to the step's end position; that
+    /// ramp is under the speed guard again, and a step whose explicit rest would be too fast
+    /// is refused as a whole (the outer `Err`, a refusal: the world and the mode as before
+    /// it). The inner result is classified like the explicit `advance`'s.
+    fn quasi_static_step(
+        &mut self,
+        tc: f64,
+        h: f64,
+        path: &PlatenPath,
+    ) -> FmiResult<Result<(), ModelError>> {
+        let world = self
+            .model
+            .world
+            .as_mut()
+            .ok_or_else(|| FmiError::failed("no world (internal error)"))?;
+        let u0 = world.platen_displacement_m();
+        let u_end = path.end(u0, h);
+        // The checks of `World::advance`, which `equilibrate` does not see (it gets the end).
+        if !(u_end.is_finite() && u_end >= 0.0) {
+            return Ok(Err(ModelError::InvalidInput {
+                name: "platen_displacement",
+                value: u_end,
+                reason: "must be finite and >= 0 (the platen cannot rise above its first-touch \
+                         position)",
+            }));
+        }
+        // The explicit rest after an onset moves at about the step's mean speed: keep a copy
+        // to refuse the whole step with if that is near the limit.
+        let limit = world.params().max_platen_speed_m_s;
+        let backup = ((u_end - u0).abs() / h > 0.5 * limit).then(|| world.clone());
+        let outcome = match world.equilibrate(u_end, h) {
+            Ok(outcome) => outcome,
+            Err(e) => return Ok(Err(e)),
+        };
+        let (fraction, report) = match outcome {
+            QuasiStaticOutcome::Converged(report) => {
+                self.quasi_static_stats.add(&report);
+                return Ok(Ok(()));
+            }
+            QuasiStaticOutcome::BondFailureOnset { fraction, report } => (fraction, report),
+        };
+        self.quasi_static_stats.add(&report);
+        let u_onset = world.platen_displacement_m();
+        let t_onset = tc + fraction * h;
+        let rest_s = (1.0 - fraction) * h;
+        let rest = PlatenPath::LinearTo {
+            displacement_m: u_end,
+        };
+        if rest_s > 0.0 && rest.max_speed_m_s(u_onset, rest_s) > limit {
+            let speed = rest.max_speed_m_s(u_onset, rest_s);
+            return match backup {
+                Some(before) => {
+                    *world = before;
+                    Err(FmiError::refused(format!(
+                        "a bond reaches its strength within this quasi_static step, at \
+                         platen_displacement = {} m; the explicit solver that continues from \
+                         there would move the platen to {} m at {speed:e} m/s, above \
+                         max_platen_speed = {limit:e} m/s: the step is refused and nothing \
+                         changed. Give the input as a ramp from here, or raise max_platen_speed",
+                        real(u_onset),
+                        real(u_end)
+                    )))
+                }
+                None => Err(FmiError::failed(format!(
+                    "a bond failure onset at u = {} m needs the explicit rest of the step at \
+                     {speed:e} m/s, above max_platen_speed (internal error: no copy of the \
+                     world to refuse the step with)",
+                    real(u_onset)
+                ))),
+            };
+        }
+        self.model.active_solver = Solver::Explicit;
+        self.log_in(
+            Status::Ok,
+            LogCategory::StatusWarning,
+            format!(
+                "{SOLVER_SWITCH_PREFIX}a bond reaches its strength at platen displacement {} m, t = {} s \
+                 (fraction {} of the step from {} s): switching from quasi_static to explicit \
+                 for the rest of the run",
+                real(u_onset),
+                real(t_onset),
+                real(fraction),
+                real(tc)
+            ),
+        );
+        if rest_s > 0.0 {
+            let world = self
+                .model
+                .world
+                .as_mut()
+                .ok_or_else(|| FmiError::failed("no world (internal error)"))?;
+            return Ok(world.advance(rest_s, &rest));
+        }
+        Ok(Ok(()))
     }
 
     /// `fmi2CancelStep`: never allowed (steps are synchronous).
@@ -881,6 +1070,204 @@ mod tests {
         let mut n = [0];
         i.get_integer(&[vr("threads")], &mut n).unwrap();
         assert_eq!(n[0], 3);
+    }
+
+    #[test]
+    fn solver_parameter_is_checked_and_becomes_the_mode_at_initialization() {
+        let mut i = Instance::new("t", None, true);
+        i.enter_initialization_mode().unwrap();
+        assert_eq!(i.get_string(&[vr("solver")]).unwrap(), ["explicit"]);
+        // A bad value is refused at once, naming the value and the allowed ones, and the
+        // whole call is atomic (the structure of the same call is not applied either).
+        let e = i
+            .set_string(
+                &[vr("structure"), vr("solver")],
+                &["doublet".to_string(), "implicit".to_string()],
+            )
+            .unwrap_err();
+        assert!(
+            e.message.contains("\"implicit\"")
+                && e.message.contains("`explicit`")
+                && e.message.contains("`quasi_static`"),
+            "{}",
+            e.message
+        );
+        assert_eq!(
+            i.get_string(&[vr("structure"), vr("solver")]).unwrap(),
+            ["cubic_tetrahedral", "explicit"]
+        );
+        i.set_string(
+            &[vr("structure"), vr("solver")],
+            &["doublet".to_string(), "quasi_static".to_string()],
+        )
+        .unwrap();
+        assert_eq!(i.get_string(&[vr("solver")]).unwrap(), ["quasi_static"]);
+        assert_eq!(
+            i.active_solver(),
+            Solver::Explicit,
+            "not before initialization"
+        );
+        i.exit_initialization_mode().unwrap();
+        assert_eq!(i.active_solver(), Solver::QuasiStatic);
+        let e = i
+            .set_string(&[vr("solver")], &["explicit".to_string()])
+            .unwrap_err();
+        assert!(e.message.contains("fixed parameter"), "{}", e.message);
+    }
+
+    fn quasi_static_doublet() -> Instance {
+        let mut i = Instance::new("qs", None, true);
+        i.setup_experiment(None, 0.0, None).unwrap();
+        i.enter_initialization_mode().unwrap();
+        i.set_string(
+            &[vr("structure"), vr("solver")],
+            &["doublet".to_string(), "quasi_static".to_string()],
+        )
+        .unwrap();
+        i.exit_initialization_mode().unwrap();
+        i
+    }
+
+    #[test]
+    fn quasi_static_steps_end_at_rest_on_the_command_and_ignore_the_speed_guard() {
+        let mut i = quasi_static_doublet();
+        let (mut ke, mut u) = ([0.0], [0.0]);
+        // 20 um in a 0.01 ms step: 2 m/s, four times max_platen_speed (0.5 m/s).
+        i.set_real(&[vr("platen_displacement")], &[20e-6]).unwrap();
+        i.do_step(0.0, 1e-5).unwrap();
+        i.get_real(&[vr("kinetic_energy")], &mut ke).unwrap();
+        i.get_real(&[vr("applied_displacement")], &mut u).unwrap();
+        assert_eq!(ke[0], 0.0, "an equilibrium is at rest");
+        assert_eq!(u[0], 20e-6, "the platen is where it was commanded");
+        assert_eq!(i.active_solver(), Solver::QuasiStatic);
+        // The same jump with the explicit solver is refused by the guard.
+        let mut e = initialized("doublet");
+        e.set_real(&[vr("platen_displacement")], &[20e-6]).unwrap();
+        let err = e.do_step(0.0, 1e-5).unwrap_err();
+        assert!(err.message.contains("max_platen_speed"), "{}", err.message);
+    }
+
+    #[test]
+    fn a_bond_failure_onset_switches_to_explicit_once_and_a_too_fast_rest_is_refused() {
+        // The doublet with a compressive strength of 0.2 MPa: its bond fails at an axial force
+        // of 0.2e6 Pa x pi (1.3e-3 m)^2 = 1.062 N, which the closed form of SPEC 6.3 puts at
+        // u = 2 (9 F^2 / (16 r_p E*^2))^(1/3) + F L_b / (E_b A_b) = 12.1 um + 6.2 um = 18.3 um
+        // (E* = 1.2015e9 Pa).
+        let mut i = Instance::new("qs", None, true);
+        i.setup_experiment(None, 0.0, None).unwrap();
+        i.enter_initialization_mode().unwrap();
+        i.set_string(
+            &[vr("structure"), vr("solver")],
+            &["doublet".to_string(), "quasi_static".to_string()],
+        )
+        .unwrap();
+        i.set_real(&[vr("bond_compressive_strength")], &[0.2e6])
+            .unwrap();
+        i.exit_initialization_mode().unwrap();
+        i.take_log_records();
+        // 0 -> 60 um in 0.01 ms: the onset is inside, and its explicit rest would run at
+        // (60 - 18.3) um / (0.7 x 0.01 ms) = 6 m/s, above max_platen_speed (0.5 m/s):
+        // refused, nothing changed.
+        let before = outputs(&mut i);
+        i.set_real(&[vr("platen_displacement")], &[60e-6]).unwrap();
+        let e = i.do_step(0.0, 1e-5).unwrap_err();
+        assert!(
+            e.message
+                .contains("bond reaches its strength within this quasi_static step")
+                && e.message.contains("max_platen_speed"),
+            "{}",
+            e.message
+        );
+        assert_eq!(i.state(), State::StepComplete);
+        assert_eq!(i.time_s(), 0.0);
+        assert_eq!(outputs(&mut i), before);
+        assert_eq!(i.active_solver(), Solver::QuasiStatic);
+        // A ramp of 10 um steps at 0.2 mm/s: the step from 10 to 20 um finds the onset, logs
+        // the switch once (fmi2OK, warning category) and ends explicit.
+        i.take_log_records();
+        let h = 0.05;
+        let mut switched_at = None;
+        for k in 1..=6 {
+            i.set_real(&[vr("platen_displacement")], &[k as f64 * 10e-6])
+                .unwrap();
+            i.do_step(i.time_s(), h).unwrap();
+            let switches: Vec<_> = i
+                .take_log_records()
+                .into_iter()
+                .filter(|r| r.message.starts_with(SOLVER_SWITCH_PREFIX))
+                .collect();
+            if let Some(r) = switches.first() {
+                assert!(switched_at.is_none(), "a second switch: {}", r.message);
+                assert_eq!(switches.len(), 1);
+                assert_eq!(
+                    (r.status, r.category),
+                    (Status::Ok, LogCategory::StatusWarning)
+                );
+                switched_at = Some(k);
+            }
+            if switched_at.is_none() {
+                assert_eq!(i.active_solver(), Solver::QuasiStatic, "step {k}");
+            } else {
+                assert_eq!(i.active_solver(), Solver::Explicit, "step {k}");
+            }
+        }
+        assert_eq!(switched_at, Some(2), "the bond fails between 10 and 20 um");
+        let mut broken = [0];
+        i.get_integer(&[vr("broken_bonds")], &mut broken).unwrap();
+        assert_eq!(broken[0], 1);
+        // Reset: back to the parameter's start value (explicit) ...
+        i.reset().unwrap();
+        assert_eq!(i.active_solver(), Solver::Explicit);
+    }
+
+    #[test]
+    fn the_active_solver_is_fmu_state_and_reset_returns_to_the_parameter() {
+        let mut i = quasi_static_doublet();
+        ramp(&mut i, 5, 1e-3, 2e-3);
+        let s = i.get_fmu_state(None).unwrap();
+        let at_snapshot = outputs(&mut i);
+        // Snapshot -> serialized -> another instance (configured explicit): quasi_static.
+        let n = i.serialized_fmu_state_size(s).unwrap();
+        let mut buf = vec![0u8; n];
+        i.serialize_fmu_state(s, &mut buf).unwrap();
+        let mut j = initialized("doublet");
+        assert_eq!(j.active_solver(), Solver::Explicit);
+        let s2 = j.deserialize_fmu_state(&buf).unwrap();
+        j.set_fmu_state(s2).unwrap();
+        assert_eq!(j.active_solver(), Solver::QuasiStatic);
+        assert_eq!(outputs(&mut j), at_snapshot);
+        // A state of an explicit instance restored here makes this one explicit.
+        let explicit = j.get_fmu_state(None).unwrap();
+        ramp(&mut j, 1, 1e-3, 2e-3);
+        let mut k = initialized("doublet");
+        let ks = k.get_fmu_state(None).unwrap();
+        let n = k.serialized_fmu_state_size(ks).unwrap();
+        let mut kbuf = vec![0u8; n];
+        k.serialize_fmu_state(ks, &mut kbuf).unwrap();
+        let ks_in_j = j.deserialize_fmu_state(&kbuf).unwrap();
+        j.set_fmu_state(ks_in_j).unwrap();
+        assert_eq!(j.active_solver(), Solver::Explicit);
+        j.set_fmu_state(explicit).unwrap();
+        assert_eq!(j.active_solver(), Solver::QuasiStatic);
+        // Reset: the parameter is back at its start value, and so is the mode once the
+        // instance is initialized again.
+        i.reset().unwrap();
+        assert_eq!(i.active_solver(), Solver::Explicit);
+        i.enter_initialization_mode().unwrap();
+        assert_eq!(i.get_string(&[vr("solver")]).unwrap(), ["explicit"]);
+        i.set_string(
+            &[vr("structure"), vr("solver")],
+            &["doublet".to_string(), "quasi_static".to_string()],
+        )
+        .unwrap();
+        i.exit_initialization_mode().unwrap();
+        assert_eq!(i.active_solver(), Solver::QuasiStatic);
+        ramp(&mut i, 5, 1e-3, 2e-3);
+        assert_eq!(
+            outputs(&mut i),
+            at_snapshot,
+            "reset, run again: the same outputs"
+        );
     }
 
     #[test]

@@ -6,6 +6,7 @@ use super::instance::{FmiError, FmiFunction, FmiResult, Instance, ModelState, St
 use super::logging::Status;
 use super::values::MAX_THREADS;
 use super::variables;
+use crate::model::params::Solver;
 
 /// An FMU state created by `fmi2GetFMUstate` or `fmi2DeSerializeFMUstate`.
 #[derive(Debug)]
@@ -18,7 +19,7 @@ pub(super) struct Snapshot {
 /// Magic bytes at the start of a serialized FMU state.
 const STATE_MAGIC: &[u8; 8] = b"AGGLOFMU";
 /// Version of the serialized FMU state layout (header and payload).
-const STATE_FORMAT_VERSION: u32 = 2;
+const STATE_FORMAT_VERSION: u32 = 3;
 
 impl Instance {
     pub(super) fn insert_state(&mut self, model: ModelState) -> usize {
@@ -45,9 +46,22 @@ impl Instance {
 
     /// `fmi2GetFMUstate`: a snapshot of the whole model (state machine, parameters, inputs,
     /// time, world). With `existing`, that snapshot is overwritten and its handle returned.
+    ///
+    /// The quasi-static solver keeps its last factorisation and predictor across steps (work
+    /// buffers, not state: a copy of the world starts without them). So that restoring a
+    /// state and repeating the same calls gives bitwise the same outputs as the run that
+    /// went on after this call, the live world drops them here too; the next quasi-static
+    /// step factorises afresh (results move only within the solver's tolerance, and only
+    /// relative to a run that never took a state).
     pub fn get_fmu_state(&mut self, existing: Option<usize>) -> FmiResult<usize> {
         self.call(FmiFunction::GetFMUstate, |s| {
             let model = s.model.clone();
+            if s.model.active_solver == Solver::QuasiStatic {
+                if let Some(world) = s.model.world.as_mut() {
+                    // A clone of the world has empty solver caches (see above).
+                    *world = world.clone();
+                }
+            }
             match existing {
                 Some(handle) => {
                     let snap = s.state_mut(handle)?;

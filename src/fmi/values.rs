@@ -2,6 +2,7 @@
 //! derivatives, and the unsupported derivative functions. Every set is atomic: all values
 //! are checked before any is applied.
 
+use crate::model::params::Solver;
 use crate::model::{Observables, World};
 use crate::structure::StructureKind;
 
@@ -150,6 +151,7 @@ impl Instance {
                 let v = s.lookup(vr, VarType::String, FmiFunction::GetString)?;
                 match v.binding {
                     Binding::Structure => out.push(s.model.structure.clone()),
+                    Binding::Solver => out.push(s.model.params.solver.name().to_string()),
                     Binding::VtkOutputDir => out.push(s.model.settings.vtk_output_dir.clone()),
                     Binding::BondCsvDisplacements => {
                         out.push(s.model.settings.bond_csv_displacements.clone())
@@ -279,6 +281,7 @@ impl Instance {
     pub fn set_string(&mut self, vrs: &[u32], values: &[String]) -> FmiResult<()> {
         self.call(FmiFunction::SetString, |s| {
             let mut structure = None;
+            let mut solver = None;
             let mut settings = s.model.settings.clone();
             for (&vr, value) in vrs.iter().zip(values) {
                 let v = s.lookup(vr, VarType::String, FmiFunction::SetString)?;
@@ -289,6 +292,13 @@ impl Instance {
                             FmiError::refused(format!("structure = \"{value}\" is invalid: {e}"))
                         })?;
                         structure = Some(value.clone());
+                    }
+                    Binding::Solver => {
+                        solver = Some(
+                            value
+                                .parse::<Solver>()
+                                .map_err(|e| FmiError::refused(e.to_string()))?,
+                        );
                     }
                     Binding::VtkOutputDir => settings.vtk_output_dir = value.clone(),
                     Binding::BondCsvDisplacements => {
@@ -301,6 +311,10 @@ impl Instance {
             s.model.settings = settings;
             if let Some(structure) = structure {
                 s.model.structure = structure;
+                s.parameters_changed();
+            }
+            if let Some(solver) = solver {
+                s.model.params.solver = solver;
                 s.parameters_changed();
             }
             Ok(())

@@ -143,6 +143,8 @@ pub enum Binding {
     Seed,
     /// The `structure` String parameter.
     Structure,
+    /// The `solver` String parameter ([`Params::solver`]).
+    Solver,
     /// The `vtk_output_dir` String parameter (export settings, not part of [`Params`]).
     VtkOutputDir,
     /// The `vtk_interval` Real parameter (s).
@@ -207,6 +209,9 @@ impl Variable {
             Binding::RealParam { get, .. } => Some(StartValue::Real(get(&Params::default()))),
             Binding::Seed => Some(StartValue::Integer(Params::default().seed as i64)),
             Binding::Structure => Some(StartValue::String(DEFAULT_STRUCTURE.to_string())),
+            Binding::Solver => Some(StartValue::String(
+                Params::default().solver.name().to_string(),
+            )),
             Binding::VtkOutputDir | Binding::BondCsvDisplacements => {
                 Some(StartValue::String(String::new()))
             }
@@ -728,6 +733,21 @@ pub static VARIABLES: &[Variable] = &[
         "m/s",
         "Largest accepted platen speed within a communication step; a faster command (a sudden jump of platen_displacement) is refused with fmi2Error (not fmi2Discard: no shorter step can meet a speed limit) and nothing moves"
     ),
+    Variable {
+        name: "solver",
+        value_reference: 235,
+        var_type: VarType::String,
+        causality: Causality::Parameter,
+        variability: Variability::Fixed,
+        initial: Some(Initial::Exact),
+        unit: None,
+        description: "explicit: explicit time integration through every communication step \
+                      (dynamics, breakage, rate effects); quasi_static: the static equilibrium \
+                      for the platen position at the end of every step (kinetic_energy 0, no \
+                      speed limit), switching to explicit for the rest of the run at the onset \
+                      of the first bond failure; any other value is refused",
+        binding: Binding::Solver,
+    },
     // --- export and execution settings (not model parameters: they do not change results) ---
     Variable {
         name: "vtk_output_dir",
@@ -870,6 +890,11 @@ mod tests {
             by_name("seed").unwrap().start(),
             Some(StartValue::Integer(1))
         );
+        // Issue 11: the solver switch, a fixed String parameter starting at `explicit`.
+        check("solver", String, Parameter, None);
+        let solver = by_name("solver").unwrap();
+        assert_eq!(solver.variability, Variability::Fixed);
+        assert_eq!(solver.start(), Some(StartValue::String("explicit".into())));
     }
 
     #[test]
@@ -921,6 +946,7 @@ mod tests {
             seed: _,
             max_platen_speed_m_s,
             global_damping_per_s,
+            solver: _,
         } = Params::default();
         let fields = [
             ("particle_radius", particle_radius_m),

@@ -17,6 +17,59 @@ pub struct ParamError {
     pub allowed: &'static str,
 }
 
+/// The solver of an FMU instance (the `solver` parameter): how `fmi2DoStep` moves the world
+/// to the end of a communication step.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Solver {
+    /// Explicit time integration (velocity Verlet, SPEC.md section 4) through the whole
+    /// communication step: dynamics, waves, rate effects and breakage as they happen.
+    #[default]
+    Explicit,
+    /// The static equilibrium of every free particle for the platen position at the end of
+    /// each communication step (Newton-Raphson, the same force laws); at the onset of the
+    /// first bond failure the instance continues explicitly for the rest of the run.
+    QuasiStatic,
+}
+
+/// A `solver` value other than the allowed names.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error(
+    "parameter `solver` = \"{value}\" is invalid: must be one of {}",
+    Solver::ALLOWED
+)]
+pub struct SolverNameError {
+    /// The offending value, as given.
+    pub value: String,
+}
+
+impl Solver {
+    /// The allowed values of the `solver` parameter, for messages.
+    pub const ALLOWED: &'static str = "`explicit`, `quasi_static`";
+
+    /// The name used by the `solver` parameter.
+    pub fn name(self) -> &'static str {
+        match self {
+            Solver::Explicit => "explicit",
+            Solver::QuasiStatic => "quasi_static",
+        }
+    }
+}
+
+impl std::str::FromStr for Solver {
+    type Err = SolverNameError;
+
+    /// Exactly `explicit` or `quasi_static` (case-sensitive, as FMI names are).
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "explicit" => Ok(Solver::Explicit),
+            "quasi_static" => Ok(Solver::QuasiStatic),
+            _ => Err(SolverNameError {
+                value: s.to_string(),
+            }),
+        }
+    }
+}
+
 /// All parameters of the model in SI units. `Default` gives the published reference values of
 /// the 3D-printed agglomerate study (SPEC.md section 1).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -79,6 +132,10 @@ pub struct Params {
     /// Mass-proportional viscous damping rate (1/s) on particle velocities; 0 = none.
     /// Not part of the published model: for static relaxation (dynamic relaxation tests).
     pub global_damping_per_s: f64,
+    /// The solver of an FMU instance (`explicit` or `quasi_static`); the world itself is the
+    /// same for both (its `advance` is the explicit solver, its `equilibrate` the static one).
+    #[serde(default)]
+    pub solver: Solver,
 }
 
 impl Default for Params {
@@ -111,6 +168,7 @@ impl Default for Params {
             seed: 1,
             max_platen_speed_m_s: 0.5,
             global_damping_per_s: 0.0,
+            solver: Solver::Explicit,
         }
     }
 }
@@ -265,6 +323,24 @@ mod tests {
         assert_eq!(p.bond_youngs_modulus_pa, 136e6);
         assert!((p.platen_youngs_modulus_pa() - 182e9).abs() < 1.0);
         assert!((p.bond_radius_multiplier * p.particle_radius_m - 1.3e-3).abs() < 1e-12);
+    }
+
+    #[test]
+    fn solver_names_round_trip_and_others_are_refused() {
+        use std::str::FromStr;
+        for s in [Solver::Explicit, Solver::QuasiStatic] {
+            assert_eq!(Solver::from_str(s.name()), Ok(s));
+        }
+        assert_eq!(Params::default().solver, Solver::Explicit);
+        for bad in ["", "Explicit", "quasi-static", "quasistatic", " explicit"] {
+            let e = Solver::from_str(bad).unwrap_err();
+            let text = e.to_string();
+            assert!(
+                text.contains("`explicit`") && text.contains("`quasi_static`"),
+                "{text}"
+            );
+            assert!(text.contains(&format!("\"{bad}\"")), "{text}");
+        }
     }
 
     #[test]

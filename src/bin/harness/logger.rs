@@ -8,6 +8,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use agglomerate_fmu::fmi::instance::SOLVER_SWITCH_PREFIX;
 use log::{Level, LevelFilter, Log, Metadata, Record};
 
 /// Module path the `fmi-sys` callback gives to records that come from the FMU.
@@ -29,11 +30,15 @@ impl Log for StderrLogger {
     fn log(&self, record: &Record) {
         let verbose = self.verbose.load(Ordering::Relaxed);
         if record.module_path() == Some(FMU_RECORD_MODULE) {
-            // Errors, warnings and discards always; the FMU's info messages with --verbose.
+            // Errors, warnings and discards always; the FMU's info messages with --verbose,
+            // except the switch from quasi_static to explicit (fmi2OK in the FMU's warning
+            // category, which the `fmi` crate does not pass on), shown like a warning.
+            let switch = record.args().to_string().starts_with(SOLVER_SWITCH_PREFIX);
             let status = match record.level() {
                 Level::Error => "error",
                 Level::Warn => "warning",
                 Level::Trace => "discard",
+                Level::Info if switch => "info",
                 Level::Info | Level::Debug if verbose => "info",
                 Level::Info | Level::Debug => return,
             };
