@@ -6,7 +6,9 @@
 //! The world-level tests use the solver's defaults typed from SPEC.md section 1: r = 2 mm,
 //! rho = 1200 kg/m^3, E_p = 1.1 GPa, nu_p = 0.3, so G_p = E_p / 2.6 = 4.2308e8 Pa.
 
-use agglomerate_fmu::model::contact::{damping_ratio, effective_shear, effective_youngs, harmonic};
+use agglomerate_fmu::model::contact::{
+    damping_ratio, effective_shear, effective_youngs, harmonic, ContactPair,
+};
 use agglomerate_fmu::model::{Constraint, Params, PlatenPath, World};
 use agglomerate_fmu::structure::Structure;
 use nalgebra::Vector3;
@@ -116,4 +118,50 @@ fn particle_particle_mindlin_spring_before_sliding() {
         // The held sphere did not move.
         assert_eq!(p.position_m[0], Vector3::zeros());
     }
+}
+
+/// A contact pair with round numbers: E* = 1 GPa, G* = 0.4 GPa, R* = 1 mm, m* = 1e-5 kg.
+fn round_pair(friction: f64) -> ContactPair {
+    ContactPair {
+        e_star_pa: 1e9,
+        g_star_pa: 4e8,
+        r_star_m: 1e-3,
+        m_star_kg: 1e-5,
+        beta: 0.0,
+        friction,
+        rolling_friction: 0.0,
+    }
+}
+
+/// Hertz elastic energy 8/15 E* sqrt(R*) d^(5/2) (the integral of 4/3 E* sqrt(R*) d^(3/2)):
+/// for d = 1e-5 m, sqrt(1e-3) 1e-12.5 = 1e-14, so 8/15 * 1e9 * 1e-14 = 5.3333e-6 J.
+/// Tolerance 1e-12 relative (round-off only).
+#[test]
+fn hertz_energy_hand_value() {
+    let p = round_pair(0.3);
+    assert!(rel(p.hertz_energy_j(1e-5), 8.0 / 15.0 * 1e-5) < 1e-12);
+    // Quadruple the overlap, 4^2.5 = 32 times the energy.
+    assert!(rel(p.hertz_energy_j(4e-5), 32.0 * 8.0 / 15.0 * 1e-5) < 1e-12);
+}
+
+/// The tangential history is kept in the current tangent plane with its magnitude (SPEC.md
+/// section 3): a history (1, 0, 1) nm against the normal e_z becomes (sqrt 2, 0, 0) nm, so a
+/// sticking contact at rest (no slip this step, no dashpot: beta = 0) pushes back with
+/// -S_t sqrt(2) nm e_x, S_t = 8 G* sqrt(R* d) = 8 * 4e8 * sqrt(1e-3 * 1e-5) = 3.2e5 N/m
+/// at d = 1e-5 m. Tolerance 1e-12 relative. Catches a projection that adds the normal part
+/// instead of removing it, and one that loses the magnitude.
+#[test]
+fn tangential_history_is_rotated_into_the_tangent_plane() {
+    let p = round_pair(1e6); // no sliding
+    let n = Vector3::z();
+    let mut h = Vector3::new(1e-9, 0.0, 1e-9);
+    let f = p.evaluate(1e-5, &n, &Vector3::zeros(), &Vector3::zeros(), &mut h, 1e-7);
+    let s_t = 3.2e5;
+    let expect = Vector3::new(-s_t * 2f64.sqrt() * 1e-9, 0.0, 0.0);
+    assert!(
+        (f.tangential_on_2_n - expect).norm() < 1e-12 * expect.norm(),
+        "tangential {:?}, expected {expect:?}",
+        f.tangential_on_2_n
+    );
+    assert!((h - Vector3::new(2f64.sqrt() * 1e-9, 0.0, 0.0)).norm() < 1e-21);
 }
