@@ -165,3 +165,33 @@ fn tangential_history_is_rotated_into_the_tangent_plane() {
     );
     assert!((h - Vector3::new(2f64.sqrt() * 1e-9, 0.0, 0.0)).norm() < 1e-21);
 }
+
+/// When the contact slides, the history is reset so that spring plus tangential dashpot
+/// carry exactly mu F_n: h = -(F_t + v_t eta_t) / S_t (SPEC.md section 3). Hand values for
+/// the round pair at d = 1e-5 m with beta = -0.2, mu = 0.3, sliding at v_t = 1 m/s e_x over
+/// dt = 1e-5 s from a zero history:
+/// F_n = 4/3 * 1e9 * sqrt(1e-3) * 1e-7.5 = 4/3 N (no normal velocity, so no normal dashpot),
+/// S_t = 3.2e5 N/m, eta_t = 2 sqrt(5/6) 0.2 sqrt(3.2e5 * 1e-5) = 0.653197 N s/m;
+/// trial force -(3.2e5 * 1e-5) - 0.653197 = -3.853 N exceeds mu F_n = 0.4 N, so
+/// F_t = -0.4 N e_x and h = -(-0.4 + 0.653197) / 3.2e5 = -7.91241e-7 m e_x.
+/// Tolerance 1e-6 relative (the digits typed). Catches a reset with the dashpot's sign
+/// flipped (+3.29e-6 m) or without the dashpot (+1.25e-6 m).
+#[test]
+fn sliding_resets_the_history_to_the_coulomb_limit() {
+    let p = ContactPair {
+        beta: -0.2,
+        ..round_pair(0.3)
+    };
+    let n = Vector3::z();
+    let mut h = Vector3::zeros();
+    let v_t = Vector3::new(1.0, 0.0, 0.0);
+    let f = p.evaluate(1e-5, &n, &v_t, &Vector3::zeros(), &mut h, 1e-5);
+    assert!(rel(f.normal_n, 4.0 / 3.0) < 1e-12, "F_n {}", f.normal_n);
+    assert!(
+        (f.tangential_on_2_n - Vector3::new(-0.4, 0.0, 0.0)).norm() < 1e-12,
+        "F_t {:?}",
+        f.tangential_on_2_n
+    );
+    assert!(rel(h.x, -7.912_41e-7) < 1e-6, "history {h:?}");
+    assert_eq!((h.y, h.z), (0.0, 0.0));
+}
