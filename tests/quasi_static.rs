@@ -547,3 +547,74 @@ fn a_particle_held_by_nothing_keeps_its_place() {
     let o = w.observables();
     assert!(rel(doublet_u(o.reaction_force_n), 0.1e-3) < 1e-6);
 }
+
+/// Singular case: a bonded doublet that touches nothing (beside a compressed doublet),
+/// pulled apart by equal and opposite external forces of 1 N along its axis. Its six rigid
+/// modes are not held by anything; the rule pins its lowest-index particle, so the internal
+/// equilibrium is found: particle 2 keeps its place exactly, particle 3 moves out by the
+/// bond's axial stretch F L_b / (E_b A_b) (SPEC 6.3's bond term), to 1e-6 relative (the
+/// solver tolerance is 1e-8 of the force scale). Without the rule particle 2 moves too
+/// (by half the stretch if the pair stretches symmetrically).
+#[test]
+fn a_floating_bonded_cluster_has_its_rigid_modes_pinned() {
+    let params = Params::default();
+    let gap = 0.25e-3;
+    let z = R + 0.5 * gap;
+    let centres = vec![
+        Vector3::zeros(),
+        Vector3::new(0.0, 0.0, 2.0 * R + gap),
+        Vector3::new(20e-3, 0.0, z),
+        Vector3::new(20e-3 + 2.0 * R + gap, 0.0, z),
+    ];
+    let s = Structure {
+        name: "doublet and a floating doublet".into(),
+        centres_m: centres.clone(),
+        radii_m: vec![R; 4],
+        bonds: Some(vec![(0, 1), (2, 3)]),
+        default_contact_radius_m: 2.15e-3,
+    };
+    let mut w = World::new(&params, &s).unwrap();
+    w.take_warnings();
+    let f = 1.0;
+    w.particles_mut().external_force_n[2] = Vector3::new(-f, 0.0, 0.0);
+    w.particles_mut().external_force_n[3] = Vector3::new(f, 0.0, 0.0);
+    for k in 1..=10 {
+        let u = 0.1e-3 * k as f64 / 10.0;
+        converged(w.equilibrate(u, 1e-3).unwrap());
+    }
+    let p = w.particles();
+    assert_eq!(p.position_m[2], centres[2]);
+    assert_eq!(p.orientation[2], nalgebra::UnitQuaternion::identity());
+    let stretch = f * L_B / (E_B * PI * R_B * R_B);
+    let got = (p.position_m[3] - p.position_m[2]).norm() - (2.0 * R + gap);
+    assert!(
+        rel(got, stretch) < 1e-6,
+        "stretch {got:e}, closed form {stretch:e}"
+    );
+    let o = w.observables();
+    assert!(rel(doublet_u(o.reaction_force_n), 0.1e-3) < 1e-6);
+}
+
+/// The cube's load-unload cycle 0 -> 0.5 -> 0 mm in 2 um calls: the last call, back at
+/// u = 0 where the platens barely touch the unloaded cube and every force vanishes, must
+/// converge (the residual's round-off floor, module docs) and give a reaction of 0 N: nothing
+/// presses the cube at its first-touch position. Tolerance 1e-6 N, against a peak of ~28 N
+/// and the explicit 0.2 mm/s run's 2.2e-5 N there (still settling).
+#[test]
+fn cube_unloaded_back_to_zero_converges() {
+    let params = Params::default();
+    let s = StructureKind::CubicTetrahedral.build(&params).unwrap();
+    let mut w = World::new(&params, &s).unwrap();
+    let mut path: Vec<f64> = (1..=250).map(|k| k as f64 * 2e-6).collect();
+    path.extend((0..250).rev().map(|k| k as f64 * 2e-6));
+    for &u in &path {
+        converged(w.equilibrate(u, 0.01).unwrap());
+    }
+    let o = w.observables();
+    assert_eq!(o.applied_displacement_m, 0.0);
+    assert!(
+        o.reaction_force_n.abs() < 1e-6,
+        "F(0) = {:e} N",
+        o.reaction_force_n
+    );
+}

@@ -193,14 +193,6 @@ def test_load_unload_agrees_with_explicit_on_both_branches(load_unload_run):
     assert worst < LOAD_UNLOAD_RTOL, [(f"{u * 1e3:.2f} mm", f"{e:.2e}") for u, e in compared]
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="measured 2026-12-15: the quasi-static step from 2 um to 0 fails after about 30 s "
-    "(no static equilibrium found after 12 halvings of the increment, residual NaN: back at "
-    "u = 0 the unloaded cube is barely held by the platens, where the explicit run still "
-    "has 2.2e-5 N); the solver's singular-case rule does not cover it. For the integrator "
-    "to decide (solver fix or a documented limitation)",
-)
 def test_load_unload_returns_to_zero(load_unload_run):
     _, last = load_unload_run
     assert isinstance(last, dict), f"the step to u = 0 failed: {last[-1:]}"

@@ -42,6 +42,15 @@
 //! largest force, so the reaction and the bond loads are in error by about that fraction:
 //! far below the 0.05 % the comparison with the explicit solver asks for.
 //!
+//! The residual cannot be resolved below the round-off of the forces: a position of
+//! magnitude x_max (m) carries a rounding error of eps x_max, which a stiffness k gives as
+//! a force error eps x_max k on each of the n unknowns. The residual tolerance is therefore
+//! max(TOL_RESIDUAL F, eps x_max k sqrt(n)), with k the mean translational diagonal
+//! stiffness of the last factorised tangent (N/m), and the energy tolerance is at least
+//! that floor squared over k. The floor matters only where every force vanishes (the
+//! unloaded agglomerate back at u = 0: on the cube F falls to ~1e-13 N while the residual's
+//! round-off is ~2e-12 N; the floor there is ~1e-11 N).
+//!
 //! # Newton strategy
 //! The last factorisation is kept (also across calls) and reused while the residual
 //! contracts by at least [`REUSE_RATE`] per iteration (modified Newton); otherwise the
@@ -50,15 +59,26 @@
 //! neighbour list's candidate pairs) does not change. A step with a fresh tangent that
 //! increases the residual is halved (at most [`LINE_SEARCH_HALVINGS`] times). The
 //! predictor extrapolates the last converged increment linearly in the platen displacement.
+//! An attempt ends early (fail fast) when the residual is not finite, or when it has not
+//! dropped below [`STAGNATION_RATE`] of its value [`STAGNATION_ITERATIONS`] iterations
+//! earlier.
 //! When an increment does not converge in [`MAX_ITERATIONS`] iterations it is halved and
 //! retried from the committed state (at most [`MAX_CUTS`] halvings in a row), and grows
 //! back by doubling after each converged sub-increment.
 //!
 //! # Singular cases
-//! - A free particle held by nothing (no intact bond, no contact at the trial state) keeps
-//!   its position and orientation: its degrees of freedom are removed from the system (unit
-//!   diagonal, zero residual). No force acts on it, so no equilibrium fixes it; keeping it
-//!   in place is what the explicit solver does for a particle at rest.
+//! - A floating component: at every trial state the particles are grouped into connected
+//!   components through intact bonds and active particle contacts; a component is anchored
+//!   when one of its particles touches a platen or is held (`Fixed`, `BottomPlaten`,
+//!   `TopPlaten`). In a component that is not anchored, the lowest-index particle is pinned:
+//!   it keeps its current position and orientation, its degrees of freedom are removed from
+//!   the system (unit diagonal, zero residual). That removes the component's six rigid-body
+//!   modes, which nothing holds, and the internal equilibrium of the rest is still found
+//!   (e.g. a bonded cluster pulled apart by balanced external forces stretches its bonds
+//!   about the pinned particle). A net load on a floating component (which has no static
+//!   equilibrium) is carried by the pinned particle and does not reach the platen
+//!   reactions. A single free particle held by nothing is the one-particle case: it keeps
+//!   its place, as a particle at rest does in the explicit solver.
 //! - A free spin about a single contact normal (Hertz-Mindlin gives no torsional stiffness)
 //!   and any other zero-stiffness mode: the *tangent only* gets a regularisation
 //!   [`REGULARISATION`] times the mean diagonal stiffness on every translational and
@@ -112,6 +132,11 @@ pub const TOL_RESIDUAL: f64 = 1e-8;
 pub const TOL_ENERGY: f64 = 1e-14;
 /// Newton iterations per (sub-)increment before it is halved.
 pub const MAX_ITERATIONS: u32 = 30;
+/// Iterations over which a residual that has not dropped below [`STAGNATION_RATE`] of its
+/// value ends the attempt (the increment is then halved).
+pub const STAGNATION_ITERATIONS: u32 = 5;
+/// See [`STAGNATION_ITERATIONS`].
+pub const STAGNATION_RATE: f64 = 0.9;
 /// Halvings of an increment in a row before giving up.
 pub const MAX_CUTS: u32 = 12;
 /// A kept factorisation is reused while ||r_new|| <= REUSE_RATE ||r_old||.
@@ -168,7 +193,8 @@ pub enum QuasiStaticOutcome {
 pub struct QuasiStaticLinearization {
     /// The free particles, in the order of the unknowns (6 per particle: dx, theta).
     pub free_particles: Vec<usize>,
-    /// Residual: force (N) and torque (N m) sums on each free particle.
+    /// Residual: force (N) and torque (N m) sums on each free particle (also on the pinned
+    /// ones, whose rows the solver leaves out).
     pub residual: Vec<f64>,
     /// Tangent -d(residual)/d(unknowns), dense row-major, without regularisation.
     pub tangent: Vec<f64>,
@@ -354,9 +380,19 @@ impl World {
         cache.lu.to_dense(&mut dense, n);
         self.restore(&start);
         self.quasi_static = cache;
+        // The force and torque sums on every free particle, the pinned ones included (the
+        // solver excludes those rows: module docs, "Singular cases").
+        let residual = layout
+            .free
+            .iter()
+            .flat_map(|&i| {
+                let (f, t) = (e.forces[i], e.torques[i]);
+                [f.x, f.y, f.z, t.x, t.y, t.z]
+            })
+            .collect();
         QuasiStaticLinearization {
             free_particles: layout.free,
-            residual: e.r,
+            residual,
             tangent: dense,
         }
     }
@@ -533,6 +569,9 @@ impl World {
             }
         }
         let r_p = layout.radius_m.iter().cloned().fold(0.0, f64::max);
+        // Round-off floor of the residual (module docs, "Convergence criterion").
+        let x_max = c.x.iter().map(|x| x.amax()).fold(0.0, f64::max);
+        let floor_n = |k_n_m: f64| f64::EPSILON * x_max * k_n_m * (n as f64).sqrt();
         let evals = std::cell::Cell::new(0u32);
         let eval_at = |w: &mut World, du: &[f64], e: &mut Eval, lu: Option<&mut BlockLu>| {
             w.set_trial(layout, c, du, u_m, h_s);
@@ -551,15 +590,28 @@ impl World {
         let mut fresh = false;
         let mut need_refactor = !cache.lu.is_factored(n);
         let mut last_energy = f64::INFINITY;
+        let mut history: Vec<f64> = Vec::with_capacity(MAX_ITERATIONS as usize + 1);
         for it in 0..=MAX_ITERATIONS {
-            let tol_r = TOL_RESIDUAL * e.scale_n.max(1e-12);
-            let tol_e = TOL_ENERGY * e.scale_n.max(1e-12) * r_p;
+            history.push(e.norm_n);
+            let k_n_m = cache.lu.translational_stiffness_n_m();
+            let floor = floor_n(k_n_m);
+            let tol_r = (TOL_RESIDUAL * e.scale_n.max(1e-12)).max(floor);
+            let floor_e = if k_n_m > 0.0 {
+                floor * floor / k_n_m
+            } else {
+                0.0
+            };
+            let tol_e = (TOL_ENERGY * e.scale_n.max(1e-12) * r_p).max(floor_e);
             let small = e.norm_n <= tol_r;
             if small && (last_energy <= tol_e || e.norm_n <= 1e-3 * tol_r) {
                 report.residual_evaluations += evals.get();
                 return converged_at(cache, layout, &du, du_platen);
             }
-            if it == MAX_ITERATIONS || !e.norm_n.is_finite() {
+            // Fail fast: a non-finite residual, or no progress over the last
+            // STAGNATION_ITERATIONS iterations (module docs, "Newton strategy").
+            let stagnant = it >= STAGNATION_ITERATIONS
+                && e.norm_n > STAGNATION_RATE * history[(it - STAGNATION_ITERATIONS) as usize];
+            if it == MAX_ITERATIONS || !e.norm_n.is_finite() || stagnant {
                 break;
             }
             report.newton_iterations += 1;
@@ -635,7 +687,7 @@ impl World {
                 let rate = e.norm_n / norm_old;
                 fresh = false;
                 // A slow contraction matters only while the residual is not yet small.
-                if rate > REUSE_RATE && e.norm_n > TOL_RESIDUAL * e.scale_n {
+                if rate > REUSE_RATE && e.norm_n > tol_r {
                     need_refactor = true;
                 }
                 break;
@@ -644,7 +696,8 @@ impl World {
         report.residual_evaluations += evals.get();
         Attempt::NotConverged {
             residual_n: e.norm_n,
-            tolerance_n: TOL_RESIDUAL * e.scale_n,
+            tolerance_n: (TOL_RESIDUAL * e.scale_n.max(1e-12))
+                .max(floor_n(cache.lu.translational_stiffness_n_m())),
         }
     }
 
@@ -721,7 +774,14 @@ impl World {
             e.forces.push(f);
             e.torques.push(p.external_torque_n_m[i]);
         }
-        let mut touches = vec![0u32; n_p];
+        // Connected components through intact bonds and active contacts, and whether each is
+        // anchored (a platen contact or a held particle): the singular-case rule.
+        let mut groups = Components::new(n_p);
+        for i in 0..n_p {
+            if p.constraint[i] != Constraint::Free {
+                groups.anchor(i);
+            }
+        }
         // Bonds: the model's law.
         let b = &self.bonds;
         e.loads.clear();
@@ -734,8 +794,7 @@ impl World {
                 e.lengths[k] = (p.position_m[j] - p.position_m[i]).norm();
                 continue;
             }
-            touches[i] += 1;
-            touches[j] += 1;
+            groups.join(i, j);
             let d = bond::deformation(
                 &p.position_m[i],
                 &p.position_m[j],
@@ -798,8 +857,7 @@ impl World {
             let Some(pc) = self.particle_contact(i, j) else {
                 continue;
             };
-            touches[i] += 1;
-            touches[j] += 1;
+            groups.join(i, j);
             let mut pair = pc.pair;
             pair.beta = 0.0;
             let n = pc.normal;
@@ -876,7 +934,7 @@ impl World {
                         *hist = Vector3::zeros();
                         continue;
                     }
-                    touches[i] += 1;
+                    groups.anchor(i);
                     let n = Vector3::z() * nz;
                     let committed = *hist;
                     let v_rel =
@@ -922,13 +980,15 @@ impl World {
         e.bottom_n = bottom;
         scale = scale.max(top.abs()).max(bottom.abs());
         e.scale_n = scale;
-        // Residual over the free particles; pinned ones (held by nothing) excluded.
+        // Residual over the free particles; the pinned one of every floating component
+        // excluded.
         e.r.clear();
         e.r.resize(6 * n_free, 0.0);
         e.pinned.clear();
+        let pinned_particles = groups.pinned();
         let mut norm2 = 0.0;
         for (k, &i) in layout.free.iter().enumerate() {
-            let pinned = touches[i] == 0;
+            let pinned = pinned_particles[i];
             e.pinned.push(pinned);
             if pinned {
                 continue;
@@ -962,6 +1022,68 @@ impl World {
         self.platens.bottom_reaction_n = e.bottom_n;
         self.platens.displacement_m = u_m;
         self.zero_velocities();
+    }
+}
+
+/// Connected components of particles (union-find with path halving and union by size)
+/// and whether each is anchored (module docs, "Singular cases").
+struct Components {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+    anchored: Vec<bool>,
+}
+
+impl Components {
+    fn new(n: usize) -> Self {
+        Self {
+            parent: (0..n as u32).collect(),
+            size: vec![1; n],
+            anchored: vec![false; n],
+        }
+    }
+
+    fn root(&mut self, mut i: usize) -> usize {
+        while self.parent[i] as usize != i {
+            let grand = self.parent[self.parent[i] as usize];
+            self.parent[i] = grand;
+            i = grand as usize;
+        }
+        i
+    }
+
+    fn join(&mut self, i: usize, j: usize) {
+        let (mut a, mut b) = (self.root(i), self.root(j));
+        if a == b {
+            return;
+        }
+        if self.size[a] < self.size[b] {
+            std::mem::swap(&mut a, &mut b);
+        }
+        self.parent[b] = a as u32;
+        self.size[a] += self.size[b];
+        self.anchored[a] |= self.anchored[b];
+    }
+
+    fn anchor(&mut self, i: usize) {
+        let r = self.root(i);
+        self.anchored[r] = true;
+    }
+
+    /// Per particle: whether it is the pinned one of its component, i.e. the lowest-index
+    /// particle of a component that is not anchored (all particles of such a component are
+    /// free, since a held particle anchors its component).
+    fn pinned(&mut self) -> Vec<bool> {
+        let n = self.parent.len();
+        let mut seen = vec![false; n];
+        let mut pinned = vec![false; n];
+        for i in 0..n {
+            let r = self.root(i);
+            if !self.anchored[r] && !seen[r] {
+                seen[r] = true;
+                pinned[i] = true;
+            }
+        }
+        pinned
     }
 }
 

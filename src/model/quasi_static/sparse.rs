@@ -28,6 +28,8 @@ pub struct BlockLu {
     /// Block values, row-major 6x6, without regularisation.
     blocks: Vec<[f64; 36]>,
     pinned: Vec<bool>,
+    /// Mean translational diagonal stiffness of the last factorised tangent (N/m), 0 before.
+    translational_stiffness_n_m: f64,
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
     values: Vec<f64>,
@@ -49,6 +51,7 @@ impl Default for BlockLu {
             col_start: Vec::new(),
             blocks: Vec::new(),
             pinned: Vec::new(),
+            translational_stiffness_n_m: 0.0,
             col_ptr: Vec::new(),
             row_idx: Vec::new(),
             values: Vec::new(),
@@ -161,6 +164,12 @@ impl BlockLu {
         self.pinned.extend_from_slice(pinned);
     }
 
+    /// Mean translational diagonal stiffness of the last factorised tangent (N/m; 0 when
+    /// nothing was factorised yet).
+    pub fn translational_stiffness_n_m(&self) -> f64 {
+        self.translational_stiffness_n_m
+    }
+
     /// Whether a factorisation for `n` unknowns is kept.
     pub fn is_factored(&self, n: usize) -> bool {
         self.factored && 6 * self.n_blocks == n
@@ -189,6 +198,11 @@ impl BlockLu {
             }
         };
         let diag = [mean(0), mean(1)];
+        self.translational_stiffness_n_m = if count[0] > 0 && sum[0] > 0.0 {
+            sum[0] / count[0] as f64
+        } else {
+            0.0
+        };
         for (k, &(rb, cb)) in self.keys.iter().enumerate() {
             let cbu = cb as usize;
             let nb = self.col_start[cbu + 1] - self.col_start[cbu];
