@@ -823,9 +823,16 @@ impl World {
         if !b.intact[k] {
             return LocalLoads::default();
         }
+        b.coefficients[k].local_loads(&self.bond_deformation(k))
+    }
+
+    /// Co-rotated deformation of bond `k` at the current particle state (the force law's
+    /// kinematics, `bond::deformation`), whether intact or not.
+    pub fn bond_deformation(&self, k: usize) -> bond::BondDeformation {
+        let b = &self.bonds;
         let p = &self.particles;
         let (i, j) = (b.ends[k].0 as usize, b.ends[k].1 as usize);
-        let d = bond::deformation(
+        bond::deformation(
             &p.position_m[i],
             &p.position_m[j],
             &p.orientation[i],
@@ -833,8 +840,7 @@ impl World {
             &b.attach_i[k],
             &b.attach_j[k],
             b.section[k].length_m,
-        );
-        b.coefficients[k].local_loads(&d)
+        )
     }
 
     /// The Hertz-Mindlin contact of particles i and j (SPEC.md section 3) at the current

@@ -120,7 +120,7 @@ use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::bond::{self, fails};
+use super::bond::fails;
 use super::particles::Constraint;
 use super::{ModelError, World};
 use linearize::left_jacobian;
@@ -785,15 +785,7 @@ impl World {
                 continue;
             }
             groups.join(i, j);
-            let d = bond::deformation(
-                &p.position_m[i],
-                &p.position_m[j],
-                &p.orientation[i],
-                &p.orientation[j],
-                &b.attach_i[k],
-                &b.attach_j[k],
-                b.section[k].length_m,
-            );
+            let d = self.bond_deformation(k);
             let loads = b.coefficients[k].local_loads(&d);
             let s = loads.stresses(b.section[k].radius_m);
             if fails(
