@@ -20,7 +20,7 @@ import textwrap
 
 CHILD = textwrap.dedent(
     """
-    import json, os, shutil, sys, tempfile
+    import json, os, shutil, sys, tempfile, time
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
@@ -30,6 +30,14 @@ CHILD = textwrap.dedent(
 
     def threads():
         return len(os.listdir("/proc/self/task"))
+
+    def threads_after_exit(expected):
+        # pthread_join returns once an exited thread has cleared its tid, which the kernel
+        # does just before it reaps the thread: /proc may list it for a moment longer.
+        deadline = time.monotonic() + 10.0
+        while threads() != expected and time.monotonic() < deadline:
+            time.sleep(0.001)
+        return threads()
 
     def mappings(folder):
         with open("/proc/self/maps") as f:
@@ -74,7 +82,7 @@ CHILD = textwrap.dedent(
         mapped_during = len(mappings(folder))
         fmu.terminate()
         fmu.freeInstance()
-        after_free = threads()
+        after_free = threads_after_exit(base)
         fmu.freeLibrary()
         cycles.append(
             {
@@ -82,7 +90,7 @@ CHILD = textwrap.dedent(
                 "during": during,
                 "mapped_during": mapped_during,
                 "after_free": after_free,
-                "after_dlclose": threads(),
+                "after_dlclose": threads_after_exit(base),
                 "mapped_after": mappings(folder),
             }
         )
