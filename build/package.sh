@@ -8,11 +8,8 @@
 # built here, needs libclang for the bindgen of fmi-sys). Honours CARGO_TARGET_DIR. Prints the
 # path of the .fmu at the end.
 #
-# The library is built without Cargo features (--no-default-features, no --features): the
-# FMU links only what the model and its FMI export need. A build with features (the harness,
-# `cargo test --all-features`) writes its own library to the same
-# target/release/libagglomerate_fmu.so, so the .so is copied into the stage right after the
-# build below, before any other cargo command.
+# Only the crate agglomerate_fmu is built (-p): the FMU links what the model and its FMI
+# export need, and none of the tools' dependencies (the workspace's crate tools/).
 set -euo pipefail
 
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -36,10 +33,9 @@ FMU="$TARGET/fmu/$MODEL.fmu"
 rm -rf "$STAGE"
 mkdir -p "$STAGE/binaries/linux64" "$STAGE/resources" "$STAGE/documentation"
 
-echo "== building the shared library (release, no features)"
-cargo build --release --no-default-features --lib
+echo "== building the shared library (release)"
+cargo build --release -p agglomerate_fmu --lib --bin write_model_description --bin write_resources
 cp "$TARGET/release/libagglomerate_fmu.so" "$STAGE/binaries/linux64/$MODEL.so"
-cargo build --release --no-default-features --bin write_model_description --bin write_resources
 
 echo "== checking modelDescription/modelDescription.xml against the variable table"
 "$TARGET/release/write_model_description" --check "$ROOT/modelDescription/modelDescription.xml"

@@ -11,19 +11,14 @@
 //! - [`structure`]: agglomerate generators and the CSV structure file loader.
 //! - [`calibration`]: bond modulus from a doublet stiffness (SPEC.md section 5).
 //! - [`export`]: VTK XML time series (ParaView) and per-bond CSV tables.
-//! - `study`, `plot` (Cargo feature `study`): the reproduction study of the published work
-//!   and its SVG figures.
 //! - [`fmi`]: the FMI 2.0 boundary, the only place with `unsafe`.
 //!
-//! Without features the crate is what the FMU's shared library needs; the features `study`
-//! and `harness` (the harness binary, an FMI importer) add what only those tools use.
+//! The crate is what the FMU's shared library needs, and nothing else: the harness (an FMI
+//! importer) and the reproduction study with its figures are the workspace's second crate,
+//! `agglomerate_tools` (`tools/`), with their own dependencies.
 
 pub mod calibration;
 pub mod export;
 pub mod fmi;
 pub mod model;
-#[cfg(feature = "study")]
-pub mod plot;
 pub mod structure;
-#[cfg(feature = "study")]
-pub mod study;

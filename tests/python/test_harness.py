@@ -1,4 +1,4 @@
-"""The Rust harness (src/bin/harness.rs, importing the .fmu through the `fmi` crate) and fmpy
+"""The Rust harness (tools/src/bin/harness.rs, importing the .fmu through the `fmi` crate) and fmpy
 give the same outputs for the same input schedule; a failed harness run keeps the previous
 CSV, and its errors are one line with a hint."""
 
@@ -24,7 +24,7 @@ from fmu_helpers import (
 def harness():
     """The release harness binary, brought up to date with cargo where cargo is available."""
     if shutil.which("cargo"):
-        command = ["cargo", "build", "--release", "--quiet", "--features", "harness"]
+        command = ["cargo", "build", "--release", "--quiet", "-p", "agglomerate_tools"]
         build = subprocess.run(
             [*command, "--bin", "harness"],
             cwd=REPO_ROOT,

@@ -8,9 +8,9 @@
 use std::ops::ControlFlow;
 use std::path::Path;
 
-use crate::calibration::{self, DoubletSupport};
-use crate::model::{ModelError, Observables, Params, PlatenPath, World};
-use crate::structure::StructureKind;
+use agglomerate_fmu::calibration::{self, DoubletSupport};
+use agglomerate_fmu::model::{ModelError, Observables, Params, PlatenPath, World};
+use agglomerate_fmu::structure::StructureKind;
 
 /// Five-number summary of a set of values.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -640,7 +640,7 @@ pub fn run_part_on(
                 })
                 .collect();
             for (k, c) in cases.iter().enumerate() {
-                let pts = |cv: &crate::calibration::Curve| {
+                let pts = |cv: &agglomerate_fmu::calibration::Curve| {
                     cv.displacement_m
                         .iter()
                         .zip(&cv.force_n)

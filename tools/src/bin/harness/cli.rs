@@ -90,7 +90,7 @@ pub enum Command {
     /// Run parts of the reproduction study (library, not the FMU) into a folder.
     Study {
         /// The parts, in order.
-        parts: Vec<agglomerate_fmu::study::Part>,
+        parts: Vec<agglomerate_tools::study::Part>,
         /// Output folder of the figures and `summary.md`.
         out: PathBuf,
         /// Seeds A..=B of the ensemble part (`--seeds A-B`); `None` = the default 1-50.
@@ -106,7 +106,7 @@ pub enum Command {
 pub const STUDY_OUT: &str = "docs/figures";
 
 fn parse_study<I: Iterator<Item = String>>(mut args: I) -> Result<Command, String> {
-    use agglomerate_fmu::study::Part;
+    use agglomerate_tools::study::Part;
     let mut parts = Vec::new();
     let mut out = PathBuf::from(STUDY_OUT);
     let mut seeds = None;
@@ -253,7 +253,7 @@ mod tests {
 
     #[test]
     fn study_subcommand() {
-        use agglomerate_fmu::study::Part;
+        use agglomerate_tools::study::Part;
         let parse_args = |a: &[&str]| parse(a.iter().map(|s| s.to_string()));
         assert_eq!(
             parse_args(&["study"]).unwrap(),

@@ -1,4 +1,4 @@
-//! `harness study`: runs parts of the reproduction study (agglomerate_fmu::study) and writes
+//! `harness study`: runs parts of the reproduction study (agglomerate_tools::study) and writes
 //! the figures and a Markdown summary of the numbers into one folder.
 
 use std::path::Path;
@@ -7,7 +7,7 @@ use std::time::Instant;
 
 use agglomerate_fmu::model::Params;
 use agglomerate_fmu::structure::StructureKind;
-use agglomerate_fmu::study::{run_ensemble, run_part_on, takes_structure, Part};
+use agglomerate_tools::study::{run_ensemble, run_part_on, takes_structure, Part};
 
 /// The published parameters with the `--set NAME=VALUE` overrides applied (FMU names of the
 /// Real parameters, and `seed`).

@@ -3,7 +3,7 @@
 
 use agglomerate_fmu::model::Params;
 use agglomerate_fmu::structure::StructureKind;
-use agglomerate_fmu::study::{compress, run_part, Part, Stop};
+use agglomerate_tools::study::{compress, run_part, Part, Stop};
 
 #[test]
 fn breakage_run_drops_below_half_the_peak() {
@@ -115,7 +115,7 @@ fn calibration_part_writes_its_figure_and_table() {
 /// is 1 + 10 p (hand values); NaN entries are left out.
 #[test]
 fn quantile_hand_values() {
-    use agglomerate_fmu::study::quantile;
+    use agglomerate_tools::study::quantile;
     let v: Vec<f64> = (1..=11).rev().map(f64::from).collect();
     assert_eq!(quantile(&v, 0.1), 2.0);
     assert_eq!(quantile(&v, 0.5), 6.0);
@@ -128,7 +128,7 @@ fn quantile_hand_values() {
 /// Pearson r: +1 for y = 2x + 1, -1 for y = -x, 0 for x = (-1, 0, 1), y = (1, 0, 1).
 #[test]
 fn correlation_hand_values() {
-    use agglomerate_fmu::study::correlation;
+    use agglomerate_tools::study::correlation;
     let x = [1.0, 2.0, 3.0, 4.0];
     let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
     assert!(close(correlation(&x, &[3.0, 5.0, 7.0, 9.0]), 1.0));
@@ -142,7 +142,7 @@ fn correlation_hand_values() {
 /// deterministic per seed).
 #[test]
 fn ensemble_members_are_their_seeds() {
-    use agglomerate_fmu::study::sphere_ensemble;
+    use agglomerate_tools::study::sphere_ensemble;
     let p = Params::default();
     let a = sphere_ensemble(&p, &[1, 2], 2e-3, 0.01e-3, 0.05e-3).unwrap();
     let b = sphere_ensemble(&p, &[2, 1], 2e-3, 0.01e-3, 0.05e-3).unwrap();
@@ -177,7 +177,7 @@ fn ensemble_members_are_their_seeds() {
 /// reference friction 0.3 does (a spread that ignored the platens' friction would not).
 #[test]
 fn contact_layers_spread_more_on_frictionless_platens() {
-    use agglomerate_fmu::study::sensitivity_run;
+    use agglomerate_tools::study::sensitivity_run;
     let cube = StructureKind::CubicTetrahedral;
     let p = Params::default();
     let sticky = sensitivity_run(&p, &cube, 0.1e-3, 20e-3).unwrap();
@@ -205,7 +205,7 @@ fn contact_layers_spread_more_on_frictionless_platens() {
 /// dropped (the built-ins, 91 and 120 particles, would run instead).
 #[test]
 fn compression_part_runs_a_structure_file() {
-    use agglomerate_fmu::study::{run_part_on, StudyError};
+    use agglomerate_tools::study::{run_part_on, StudyError};
     let dir = std::env::temp_dir().join(format!("agg-study-file-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let file = dir.join("my_doublet.csv");
