@@ -65,17 +65,28 @@ pub struct ContactForce {
 impl ContactPair {
     /// Hertz normal force F_n = 4/3 E* sqrt(R*) delta^(3/2) (N).
     pub fn hertz_normal_n(&self, overlap_m: f64) -> f64 {
-        4.0 / 3.0 * self.e_star_pa * self.r_star_m.sqrt() * overlap_m.powf(1.5)
+        self.hertz_from_root(overlap_m, self.contact_root_m(overlap_m))
+    }
+
+    /// sqrt(R* delta) (m), the radius of the Hertz contact area, shared by the force and
+    /// both stiffnesses (one square root per contact instead of a power and three roots).
+    fn contact_root_m(&self, overlap_m: f64) -> f64 {
+        (self.r_star_m * overlap_m).sqrt()
+    }
+
+    /// Hertz normal force 4/3 E* sqrt(R* delta) delta (N) from `root` = sqrt(R* delta).
+    fn hertz_from_root(&self, overlap_m: f64, root_m: f64) -> f64 {
+        4.0 / 3.0 * self.e_star_pa * root_m * overlap_m
     }
 
     /// Hertz normal stiffness S_n = 2 E* sqrt(R* delta) (N/m).
     pub fn normal_stiffness_n_m(&self, overlap_m: f64) -> f64 {
-        2.0 * self.e_star_pa * (self.r_star_m * overlap_m).sqrt()
+        2.0 * self.e_star_pa * self.contact_root_m(overlap_m)
     }
 
     /// Mindlin tangential stiffness S_t = 8 G* sqrt(R* delta) (N/m).
     pub fn tangential_stiffness_n_m(&self, overlap_m: f64) -> f64 {
-        8.0 * self.g_star_pa * (self.r_star_m * overlap_m).sqrt()
+        8.0 * self.g_star_pa * self.contact_root_m(overlap_m)
     }
 
     /// Dashpot coefficient 2 sqrt(5/6) |beta| sqrt(S m*) (N s/m) for stiffness `s`.
@@ -101,15 +112,18 @@ impl ContactPair {
         history: &mut Vector3<f64>,
         dt_s: f64,
     ) -> ContactForce {
-        let s_n = self.normal_stiffness_n_m(overlap_m);
-        let s_t = self.tangential_stiffness_n_m(overlap_m);
+        let root = self.contact_root_m(overlap_m);
+        // Hertz normal and Mindlin tangential stiffnesses (SPEC.md section 3), as in
+        // `normal_stiffness_n_m` and `tangential_stiffness_n_m`.
+        let s_n = 2.0 * self.e_star_pa * root;
+        let s_t = 8.0 * self.g_star_pa * root;
         let v_n = v_rel.dot(normal);
         let v_t = v_rel - normal * v_n;
         // Normal part: Hertz spring plus dashpot against the normal relative velocity. Not
         // clipped at zero: near the end of a damped impact the dashpot pulls briefly while
         // the bodies separate (as in LIGGGHTS with limitForce off). The 2 sqrt(5/6) dashpot
         // reproduces the set restitution only so; clipped, e = 0.5 would give 0.550.
-        let f_n = self.hertz_normal_n(overlap_m) - self.dashpot_n_s_m(s_n) * v_n;
+        let f_n = self.hertz_from_root(overlap_m, root) - self.dashpot_n_s_m(s_n) * v_n;
         // Friction and rolling resistance scale with the compressive part only.
         let f_press = f_n.max(0.0);
         // Tangential part: keep the history in the current tangent plane (same magnitude),

@@ -3,7 +3,7 @@
 //! Owns: positions, velocities, orientations, angular velocities, mass properties, force and
 //! torque accumulators, constraints. Does not compute forces.
 
-use nalgebra::{UnitQuaternion, Vector3};
+use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -75,8 +75,6 @@ type IntegrateChunk<'a> = (
     &'a mut [UnitQuaternion<f64>],
     &'a [Vector3<f64>],
     &'a [Vector3<f64>],
-    &'a [f64],
-    &'a [f64],
     &'a [f64],
     &'a [f64],
     &'a [f64],
@@ -167,13 +165,12 @@ impl Particles {
     }
 
     /// The velocity Verlet passes over a step `dt_s`: the closing half kick of the step
-    /// that computed the current forces (`close`, written v += F (dt/2 / m)), then the
-    /// opening half kick (v += F (1/m dt/2)) and the drift of the next step (`open`). Held
-    /// particles keep their state without a branch in the kicks and the drift: 1/m = 1/I =
-    /// mobility = 0 (the two
-    /// half-kick forms are those of the original separate passes, kept for the same bits).
-    /// In parallel above [`PARTICLE_CHUNK`] particles (each particle on its own: the same
-    /// bits for any thread count).
+    /// that computed the current forces (`close`), then the opening half kick and the drift
+    /// of the next step (`open`), each half kick written v += F (1/m dt/2), w += T (1/I
+    /// dt/2) with the precomputed 1/m and 1/I. Held particles keep their state without a
+    /// branch in the kicks and the drift: 1/m = 1/I = mobility = 0. The rotation is the
+    /// exponential map of [`rotation_quaternion`]. In parallel above [`PARTICLE_CHUNK`]
+    /// particles (each particle on its own: the same bits for any thread count).
     fn integrate(&mut self, dt_s: f64, close: bool, open: bool) {
         self.ensure_motion_factors();
         let n = self.len();
@@ -185,35 +182,41 @@ impl Particles {
             &mut self.orientation[..],
             &self.force_n[..],
             &self.torque_n_m[..],
-            &self.mass_kg[..],
-            &self.inertia_kg_m2[..],
             &self.inv_mass_per_kg[..],
             &self.inv_inertia_per_kg_m2[..],
             &self.mobility[..],
         );
-        let work = |(v, w, x, q, f, t, m, i, im, ii, mob): IntegrateChunk| {
-            for k in 0..v.len() {
+        let work = |(v, w, x, q, f, t, im, ii, mob): IntegrateChunk| {
+            let per_particle = v
+                .iter_mut()
+                .zip(w.iter_mut())
+                .zip(x.iter_mut())
+                .zip(q.iter_mut())
+                .zip(f.iter().zip(t))
+                .zip(im.iter().zip(ii).zip(mob));
+            for (((((v, w), x), q), (f, t)), ((im, ii), mob)) in per_particle {
+                // Velocity Verlet half kick (SPEC.md section 4), once or twice.
+                let (dv, dw) = (f * (im * half), t * (ii * half));
                 if close {
-                    v[k] += f[k] * ((half / m[k]) * mob[k]);
-                    w[k] += t[k] * ((half / i[k]) * mob[k]);
+                    *v += dv;
+                    *w += dw;
                 }
                 if open {
-                    v[k] += f[k] * (im[k] * half);
-                    w[k] += t[k] * (ii[k] * half);
-                    let h = dt_s * mob[k];
-                    x[k] += v[k] * h;
+                    *v += dv;
+                    *w += dw;
+                    let h = dt_s * mob;
+                    *x += *v * h;
                     // Held particles (h = 0) and exact rest skip the rotation: their
                     // orientation keeps its bits instead of being renormalised.
-                    let theta = w[k] * h;
+                    let theta = *w * h;
                     if theta != Vector3::zeros() {
-                        let rot = UnitQuaternion::from_scaled_axis(theta);
-                        q[k] = UnitQuaternion::new_normalize((rot * q[k]).into_inner());
+                        *q = rotate(&theta, q);
                     }
                 }
             }
         };
         if n >= 2 * PARTICLE_CHUNK {
-            let (v, w, x, q, f, t, m, i, im, ii, mob) = parts;
+            let (v, w, x, q, f, t, im, ii, mob) = parts;
             (
                 v.par_chunks_mut(PARTICLE_CHUNK),
                 w.par_chunks_mut(PARTICLE_CHUNK),
@@ -221,8 +224,6 @@ impl Particles {
                 q.par_chunks_mut(PARTICLE_CHUNK),
                 f.par_chunks(PARTICLE_CHUNK),
                 t.par_chunks(PARTICLE_CHUNK),
-                m.par_chunks(PARTICLE_CHUNK),
-                i.par_chunks(PARTICLE_CHUNK),
                 im.par_chunks(PARTICLE_CHUNK),
                 ii.par_chunks(PARTICLE_CHUNK),
                 mob.par_chunks(PARTICLE_CHUNK),
@@ -254,6 +255,51 @@ impl Particles {
                     + 0.5 * self.inertia_kg_m2[i] * self.angular_velocity_rad_s[i].norm_squared()
             })
             .sum()
+    }
+}
+
+/// Rotation angles |theta| (rad) below which [`rotation_quaternion`] takes the series:
+/// there the first dropped terms, |theta|^6 / 46080 of the cosine and |theta|^6 / 645120 of
+/// the sine factor, are below 2.2e-17, a fifth of the half ulp of 1 (1.1e-16).
+pub const EXP_SERIES_MAX_ANGLE_RAD: f64 = 1e-2;
+
+/// The unit quaternion exp(theta / 2) of the rotation by the rotation vector `theta` (rad):
+/// (cos(|theta|/2), sin(|theta|/2) / |theta| theta). Below [`EXP_SERIES_MAX_ANGLE_RAD`] by
+/// the Taylor series of both factors in |theta|^2 through the |theta|^4 terms (no square
+/// root, no sine or cosine), beyond it by the closed form.
+#[inline]
+pub fn rotation_quaternion(theta: &Vector3<f64>) -> Quaternion<f64> {
+    let t2 = theta.norm_squared();
+    let (c, s) = if t2 < EXP_SERIES_MAX_ANGLE_RAD * EXP_SERIES_MAX_ANGLE_RAD {
+        // cos(a/2) = 1 - a^2/8 + a^4/384 - ..., sin(a/2)/a = 1/2 - a^2/48 + a^4/3840 - ...
+        (
+            1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0)),
+            0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0)),
+        )
+    } else {
+        let a = t2.sqrt();
+        let (sin, cos) = (0.5 * a).sin_cos();
+        (cos, sin / a)
+    };
+    Quaternion::new(c, theta.x * s, theta.y * s, theta.z * s)
+}
+
+/// Deviations |q|^2 - 1 below which [`rotate`] renormalises by one Newton step of
+/// 1/sqrt: its error 3/8 (|q|^2 - 1)^2 is then below 4e-17.
+const NEWTON_NORMALISE_MAX_DEVIATION: f64 = 1e-8;
+
+/// The orientation `q` turned by the rotation vector `theta` (rad, world frame),
+/// exp(theta/2) q, renormalised: by the factor (3 - |p|^2) / 2 (one Newton step of
+/// 1/sqrt(|p|^2) from 1; the product of unit quaternions is unit to round-off), by the
+/// square root where |p|^2 is further from 1 (an orientation set from outside).
+#[inline]
+pub fn rotate(theta: &Vector3<f64>, q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
+    let p = rotation_quaternion(theta) * q.as_ref();
+    let n2 = p.norm_squared();
+    if (n2 - 1.0).abs() < NEWTON_NORMALISE_MAX_DEVIATION {
+        UnitQuaternion::new_unchecked(p * (0.5 * (3.0 - n2)))
+    } else {
+        UnitQuaternion::new_normalize(p)
     }
 }
 
@@ -341,5 +387,77 @@ mod tests {
             p.velocity_m_s[0]
         );
         assert!((p.position_m[0] - x).norm() < 1e-15, "{}", p.position_m[0]);
+    }
+
+    /// The exponential map against the closed form written here, cos(a/2) and
+    /// sin(a/2)/a theta, for angles from 1e-9 rad to 1 rad on both sides of the series
+    /// threshold and three axes: within 3e-16 per component (a few ulps of 1; the series'
+    /// truncation is below 2.2e-17). Catches a wrong series coefficient (1/386 for 1/384
+    /// moves the cosine by 1.3e-13 at 1e-2 rad), a threshold too large for the truncation
+    /// (at 0.1 rad the dropped term is 2e-11) or a half-angle slip.
+    #[test]
+    fn rotation_quaternion_matches_the_closed_form() {
+        let t = EXP_SERIES_MAX_ANGLE_RAD;
+        let angles = [
+            1e-9,
+            1e-6,
+            1e-4,
+            1e-3,
+            0.5 * t,
+            0.999 * t,
+            t,
+            1.001 * t,
+            0.05,
+            0.1,
+            1.0,
+        ];
+        let axes = [
+            Vector3::new(1.0, 0.0, 0.0),
+            Vector3::new(0.0, 0.6, -0.8),
+            Vector3::new(1.0, 2.0, 3.0).normalize(),
+        ];
+        for a in angles {
+            for axis in &axes {
+                let theta = axis * a;
+                let got = rotation_quaternion(&theta);
+                let (sin, cos) = (0.5 * a).sin_cos();
+                let want = [cos, sin * axis.x, sin * axis.y, sin * axis.z];
+                let have = [got.w, got.i, got.j, got.k];
+                for (h, w) in have.iter().zip(&want) {
+                    assert!(
+                        (h - w).abs() <= 3e-16,
+                        "angle {a}: {have:?} against {want:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    /// A million turns of 1e-6 rad about one axis from a tilted start: the orientation stays
+    /// unit to 1e-14 and equals the closed form, the start turned by 1 rad, to 1e-9 (a
+    /// million roundings of a few ulps at most, 1e-10 if they added up). Catches a
+    /// renormalisation of the wrong form (without the 1/2, one turn doubles the norm) or a
+    /// lost one (the norm drifts), and a rotation about the wrong side (q exp instead of
+    /// exp q: the start is not about the same axis, so the result differs at order 1).
+    /// A start 1e-6 off unit norm is brought back to unit by the square-root branch.
+    #[test]
+    fn repeated_small_rotations_stay_unit_and_add_up() {
+        let axis = Vector3::new(0.0, 0.6, 0.8);
+        let start = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.2, 0.1));
+        // One turn of a unit start: unit by the Newton step, to round-off.
+        let once = rotate(&(axis * 1e-6), &start);
+        assert!((once.as_ref().norm() - 1.0).abs() < 1e-15);
+        let mut q = start;
+        for _ in 0..1_000_000 {
+            q = rotate(&(axis * 1e-6), &q);
+        }
+        assert!((q.as_ref().norm() - 1.0).abs() < 1e-14);
+        let (sin, cos) = 0.5f64.sin_cos();
+        let turn = Quaternion::new(cos, sin * axis.x, sin * axis.y, sin * axis.z);
+        let want = turn * start.as_ref();
+        assert!((q.as_ref() - want).norm() < 1e-9, "{q:?} against {want:?}");
+        let off = UnitQuaternion::new_unchecked(start.as_ref() * (1.0 + 1e-6));
+        let turned = rotate(&(axis * 1e-6), &off);
+        assert!((turned.as_ref().norm() - 1.0).abs() < 1e-15);
     }
 }
