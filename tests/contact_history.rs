@@ -75,34 +75,46 @@ fn particle_particle_history_restarts_with_each_contact() {
     assert!(f.x.abs() < 1e-15 && f.z > 0.0, "stale history: {f:?}");
 }
 
-/// The same on the bottom platen: a held sphere pressed 1 um into it, slid 1 mm/s for
-/// 0.1 ms (S_t 1e-7 = 8.8e-3 N, below mu F_n = 2.2e-2 N), lifted off and put back: zero
-/// tangential force. A second sphere far above sets the top platen out of reach.
+/// The same on each platen: a held sphere pressed 1 um into it, slid 1 mm/s for 0.1 ms
+/// (S_t 1e-7 = 8.8e-3 N, below mu F_n = 2.2e-2 N), lifted off and put back: zero
+/// tangential force. Sphere 0 sits on the bottom platen (z = r), sphere 1 far above and
+/// aside touches the top platen (at 21 r); each is out of reach of the other's platen.
 #[test]
 fn particle_platen_history_restarts_with_each_contact() {
+    for (k, z_touch, into) in [(0, R, -1.0), (1, 20.0 * R, 1.0)] {
+        platen_history(k, z_touch, into);
+    }
+}
+
+/// Sphere `k` touching its platen at centre height `z_touch`, pressed in along `into` (+1:
+/// up into the top platen, -1: down into the bottom one).
+fn platen_history(k: usize, z_touch: f64, into: f64) {
     let d = 1e-6;
     let mut w = unbonded(vec![
         Vector3::new(0.0, 0.0, R),
         Vector3::new(-20.0 * R, 0.0, 20.0 * R),
     ]);
     assert_eq!(w.platens().bottom_z_m, 0.0);
-    w.set_constraint(0, Constraint::Fixed);
-    w.particles_mut().position_m[0].z = R - d;
+    w.set_constraint(k, Constraint::Fixed);
+    w.particles_mut().position_m[k].z = z_touch + into * d;
     let (v, t) = (1e-3, 1e-4);
-    slide(&mut w, 0, v, t);
+    slide(&mut w, k, v, t);
     let g_star = 1.0 / ((2.0 - NU_P) / G_P + (2.0 - 0.3) / 70e9);
     let s_t = 8.0 * g_star * (R * d).sqrt();
-    let f_x = w.particles().force_n[0].x;
+    let f_x = w.particles().force_n[k].x;
     assert!(
         (f_x.abs() - s_t * v * t).abs() < 1e-6 * s_t * v * t,
-        "stored {f_x} vs {}",
+        "platen contact of {k}: stored {f_x} vs {}",
         s_t * v * t
     );
-    w.particles_mut().position_m[0].z = R + 1e-7;
+    w.particles_mut().position_m[k].z = z_touch - into * 1e-7;
     w.evaluate_forces();
-    assert_eq!(w.particles().force_n[0], Vector3::zeros());
-    w.particles_mut().position_m[0].z = R - d;
+    assert_eq!(w.particles().force_n[k], Vector3::zeros());
+    w.particles_mut().position_m[k].z = z_touch + into * d;
     w.evaluate_forces();
-    let f = w.particles().force_n[0];
-    assert!(f.x.abs() < 1e-15 && f.z > 0.0, "stale history: {f:?}");
+    let f = w.particles().force_n[k];
+    assert!(
+        f.x.abs() < 1e-15 && f.z * into < 0.0,
+        "platen contact of {k}: stale history: {f:?}"
+    );
 }
