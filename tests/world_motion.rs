@@ -44,7 +44,8 @@ const HOLD: PlatenPath = PlatenPath::LinearTo {
 /// Free fall: z(t) = -g t^2 / 2, v(t) = -g t, and the force on the sphere is -m g e_z.
 /// Tolerance 1e-9 relative: constant acceleration is integrated exactly by velocity Verlet,
 /// only rounding over ~1e4 steps remains. Catches gravity pointing up (+z) or missing,
-/// and a gravity force not proportional to the mass.
+/// and a gravity force not proportional to the mass; the observables' time and kinetic
+/// energy.
 #[test]
 fn free_fall_under_gravity() {
     let g = 9.81;
@@ -73,6 +74,16 @@ fn free_fall_under_gravity() {
         (p.velocity_m_s[0].z - v).abs() < 1e-9 * v.abs(),
         "v = {} vs {v}",
         p.velocity_m_s[0].z
+    );
+    // The observables: the time reached (exact: the last sub-step ends at t) and the
+    // kinetic energy m v^2 / 2 (no rotation), 1e-9 relative.
+    let o = w.observables();
+    assert_eq!(o.time_s, t);
+    let ke = 0.5 * mass() * v * v;
+    assert!(
+        (o.kinetic_energy_j - ke).abs() < 1e-9 * ke,
+        "{} vs {ke}",
+        o.kinetic_energy_j
     );
 }
 

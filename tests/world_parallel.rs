@@ -138,4 +138,12 @@ fn many_spheres_on_the_bottom_platen_each_feel_their_own_hertz_force() {
         (reaction - total).abs() < 1e-9 * total,
         "reaction {reaction} vs {total}"
     );
+    // The same through the observables (positive in compression); no top contact.
+    let o = w.observables();
+    assert!(
+        (o.bottom_reaction_force_n - total).abs() < 1e-9 * total,
+        "observable {} vs {total}",
+        o.bottom_reaction_force_n
+    );
+    assert_eq!(o.reaction_force_n, 0.0);
 }
