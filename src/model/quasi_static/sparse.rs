@@ -1,18 +1,40 @@
 //! The tangent as a sparse matrix of 6x6 blocks (one block row and column per free
-//! particle) and its LU factorisation by faer (COLAMD ordering, partial pivoting), keeping
-//! the symbolic factorisation while the block pattern does not change, the numeric one for
-//! reuse (modified Newton), and the work buffers of both (no allocation per factorisation
-//! or solve).
+//! particle) and the solution of K x = r with it, keeping the symbolic factorisation while
+//! the block pattern does not change, the numeric one for reuse (modified Newton), and the
+//! work buffers (no allocation per factorisation or solve). Two methods, chosen by size:
+//!
+//! - Up to [`ITERATIVE_MIN_BLOCKS`] free particles: faer's sparse LU of K (COLAMD column
+//!   ordering, partial pivoting, supernodal).
+//! - From [`ITERATIVE_MIN_BLOCKS`] free particles on: faer's supernodal LDL^T of the
+//!   symmetric part S = (K + K^T) / 2 (AMD ordering of its pattern) as the right
+//!   preconditioner of BiCGStab on K itself (faer's `matrix_free::bicgstab`), to the
+//!   relative residual [`ITERATIVE_TOLERANCE`]. The answer is the solution of K x = r, as
+//!   with the LU, so Newton's iteration is unchanged; only the cost differs. faer's LU
+//!   bounds its fill by the Cholesky factor of K^T K (any row pivoting fits in it), which on
+//!   a three-dimensional lattice is many times the fill of the Cholesky factor of the
+//!   pattern of K itself; K is symmetric up to the co-rotational and frictional terms, so
+//!   S is a close preconditioner and BiCGStab needs one or two iterations. Should the
+//!   LDL^T hit a zero pivot or BiCGStab not reach the tolerance in [`ITERATIVE_MAX_ITERS`]
+//!   iterations, the LU of K is computed and used for this factorisation instead.
 
 use std::collections::HashMap;
+use std::time::Instant;
 
+use faer::dyn_stack::StackReq;
 use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
+use faer::matrix_free::bicgstab::{bicgstab, bicgstab_scratch, BicgParams};
+use faer::matrix_free::{IdentityPrecond, InitialGuessStatus, LinOp, Precond};
+use faer::sparse::linalg::cholesky::{
+    factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, SymbolicCholesky,
+    SymmetricOrdering,
+};
 use faer::sparse::linalg::lu::{
     factorize_symbolic_lu, LuRef, LuSymbolicParams, NumericLu, SymbolicLu,
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par};
+use faer::{Conj, MatMut, MatRef, Par, Side};
 
 use super::{QuasiStaticReport, REGULARISATION};
 
@@ -30,16 +52,76 @@ pub struct BlockLu {
     pinned: Vec<bool>,
     /// Mean translational diagonal stiffness of the last factorised tangent (N/m), 0 before.
     translational_stiffness_n_m: f64,
+    /// K with the regularisation, compressed sparse columns.
     col_ptr: Vec<usize>,
     row_idx: Vec<usize>,
     values: Vec<f64>,
+    /// The method for this pattern (module docs).
+    method: Method,
     symbolic: Option<SymbolicLu<usize>>,
     numeric: NumericLu<usize, f64>,
-    /// A valid numeric factorisation is in `numeric`.
+    /// A valid numeric LU of `values` is in `numeric`.
+    lu_valid: bool,
+    /// A valid factorisation (LU, or LDL^T of the symmetric part) is kept.
     factored: bool,
     factor_scratch: Option<MemBuffer>,
     solve_scratch: Option<MemBuffer>,
+    /// Lower triangle of S = (K + K^T) / 2, compressed sparse columns (iterative method).
+    sym_col_ptr: Vec<usize>,
+    sym_row_idx: Vec<usize>,
+    sym_values: Vec<f64>,
+    chol_symbolic: Option<SymbolicCholesky<usize>>,
+    /// LDL^T factor values of S (faer's supernodal layout).
+    chol_values: Vec<f64>,
+    chol_scratch: Option<MemBuffer>,
+    bicg_scratch: Option<MemBuffer>,
+    /// Solution buffer of BiCGStab.
+    x: Vec<f64>,
+    stats: SolverStats,
+    /// A method chosen by the caller instead of by size (tests, benchmarks).
+    method_override: Option<Method>,
+    /// Relative residual at which BiCGStab stops ([`ITERATIVE_TOLERANCE`]).
+    tolerance: f64,
 }
+
+/// How the linear systems are solved (module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Method {
+    /// Sparse LU of K.
+    Lu,
+    /// BiCGStab on K, right-preconditioned by the LDL^T of its symmetric part.
+    SymmetricPreconditioned,
+}
+
+/// Counters of the linear solver since the instance began (diagnostics and benchmarks).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct SolverStats {
+    /// Scalar nonzeros of the last factorised K (with its structural zeros).
+    pub matrix_nnz: usize,
+    /// Stored values of the last LDL^T factor of S (0 for the LU method).
+    pub ldlt_factor_values: usize,
+    /// LDL^T factorisations of S.
+    pub ldlt_factorizations: u32,
+    /// Solves by BiCGStab and their iterations in total.
+    pub iterative_solves: u32,
+    pub iterative_iterations: u32,
+    /// Times the LU of K was computed because the iterative method failed.
+    pub lu_fallbacks: u32,
+    /// Wall time of symbolic factorisations (s).
+    pub symbolic_time_s: f64,
+}
+
+/// Free particles from which the iterative method is used (module docs). Measured on
+/// diamond blocks (`sparse::tests::large_block_survey`, in this module's docs there).
+pub const ITERATIVE_MIN_BLOCKS: usize = 1000;
+/// Relative residual ||K x - r|| / ||r|| at which BiCGStab stops. The Newton loop already
+/// solves with a kept (older) tangent while the residual contracts by REUSE_RATE = 0.5 per
+/// iteration, so its step is in error by far more than 1e-6 of the current K^-1 r; the
+/// residual and the convergence criterion are evaluated exactly whatever the step. On a
+/// 3,056-particle block this takes 6 BiCGStab iterations against 11 for 1e-12.
+pub const ITERATIVE_TOLERANCE: f64 = 1e-6;
+/// BiCGStab iterations before the LU fallback.
+pub const ITERATIVE_MAX_ITERS: usize = 40;
 
 impl Default for BlockLu {
     fn default() -> Self {
@@ -55,11 +137,24 @@ impl Default for BlockLu {
             col_ptr: Vec::new(),
             row_idx: Vec::new(),
             values: Vec::new(),
+            method: Method::Lu,
             symbolic: None,
             numeric: NumericLu::new(),
+            lu_valid: false,
             factored: false,
             factor_scratch: None,
             solve_scratch: None,
+            sym_col_ptr: Vec::new(),
+            sym_row_idx: Vec::new(),
+            sym_values: Vec::new(),
+            chol_symbolic: None,
+            chol_values: Vec::new(),
+            chol_scratch: None,
+            bicg_scratch: None,
+            x: Vec::new(),
+            stats: SolverStats::default(),
+            method_override: None,
+            tolerance: ITERATIVE_TOLERANCE,
         }
     }
 }
@@ -69,6 +164,61 @@ impl Default for BlockLu {
 /// with faer's automatic choice and 15 ms simplicial; no measurable difference on
 /// spherical_random (720 unknowns).
 const SUPERNODAL: SupernodalThreshold = SupernodalThreshold::FORCE_SUPERNODAL;
+
+/// The LDL^T of S as a preconditioner for faer's iterative solvers: applying it solves
+/// S y = v.
+#[derive(Debug)]
+struct LdltPrecond<'a> {
+    ldlt: LdltRef<'a, usize, f64>,
+}
+
+impl LinOp<f64> for LdltPrecond<'_> {
+    fn apply_scratch(&self, rhs_ncols: usize, par: Par) -> StackReq {
+        self.ldlt
+            .symbolic()
+            .solve_in_place_scratch::<f64>(rhs_ncols, par)
+    }
+    fn nrows(&self) -> usize {
+        self.ldlt.symbolic().nrows()
+    }
+    fn ncols(&self) -> usize {
+        self.ldlt.symbolic().ncols()
+    }
+    fn apply(
+        &self,
+        mut out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        par: Par,
+        stack: &mut MemStack,
+    ) {
+        out.copy_from(rhs);
+        self.ldlt
+            .solve_in_place_with_conj(Conj::No, out, par, stack);
+    }
+    fn conj_apply(
+        &self,
+        out: MatMut<'_, f64>,
+        rhs: MatRef<'_, f64>,
+        par: Par,
+        stack: &mut MemStack,
+    ) {
+        // Real values: the conjugate is the operator itself.
+        self.apply(out, rhs, par, stack);
+    }
+}
+
+impl Precond<f64> for LdltPrecond<'_> {
+    fn apply_in_place_scratch(&self, rhs_ncols: usize, par: Par) -> StackReq {
+        self.apply_scratch(rhs_ncols, par)
+    }
+    fn apply_in_place(&self, rhs: MatMut<'_, f64>, par: Par, stack: &mut MemStack) {
+        self.ldlt
+            .solve_in_place_with_conj(Conj::No, rhs, par, stack);
+    }
+    fn conj_apply_in_place(&self, rhs: MatMut<'_, f64>, par: Par, stack: &mut MemStack) {
+        self.apply_in_place(rhs, par, stack);
+    }
+}
 
 impl BlockLu {
     /// Sets the block pattern: the diagonal of `n_blocks` and both blocks of every pair
@@ -84,8 +234,16 @@ impl BlockLu {
         }
         keys.sort_unstable_by_key(|&(r, c)| (c, r));
         keys.dedup();
-        if keys != self.keys || n_blocks != self.n_blocks {
+        let method = self
+            .method_override
+            .unwrap_or(if n_blocks >= ITERATIVE_MIN_BLOCKS {
+                Method::SymmetricPreconditioned
+            } else {
+                Method::Lu
+            });
+        if keys != self.keys || n_blocks != self.n_blocks || method != self.method {
             self.n_blocks = n_blocks;
+            self.method = method;
             self.index = keys.iter().enumerate().map(|(k, &key)| (key, k)).collect();
             self.col_start = vec![0; n_blocks + 1];
             for &(_, c) in &keys {
@@ -113,9 +271,33 @@ impl BlockLu {
                 }
             }
             self.values = vec![0.0; self.row_idx.len()];
+            // Lower triangle of S: per column 6 cb + b, the rows a >= b of the diagonal
+            // block, then all rows of the blocks below it.
+            self.sym_col_ptr.clear();
+            self.sym_row_idx.clear();
+            if method == Method::SymmetricPreconditioned {
+                self.sym_col_ptr.resize(6 * n_blocks + 1, 0);
+                for cb in 0..n_blocks {
+                    let (s, e) = (self.col_start[cb], self.col_start[cb + 1]);
+                    for b in 0..6 {
+                        for &(rb, _) in &keys[s..e] {
+                            let rb = rb as usize;
+                            if rb >= cb {
+                                let a0 = if rb == cb { b } else { 0 };
+                                self.sym_row_idx.extend((a0..6).map(|a| 6 * rb + a));
+                            }
+                        }
+                        self.sym_col_ptr[6 * cb + b + 1] = self.sym_row_idx.len();
+                    }
+                }
+            }
+            self.sym_values = vec![0.0; self.sym_row_idx.len()];
             self.keys = keys;
             self.symbolic = None;
+            self.chol_symbolic = None;
+            self.bicg_scratch = None;
             self.factored = false;
+            self.lu_valid = false;
         }
         self.blocks.clear();
         self.blocks.resize(self.keys.len(), [0.0; 36]);
@@ -225,12 +407,59 @@ impl BlockLu {
             }
         }
         self.factored = false;
+        self.lu_valid = false;
         if !self.values.iter().all(|v| v.is_finite()) {
             return false;
         }
+        self.stats.matrix_nnz = self.values.len();
+        self.factored = match self.method {
+            Method::Lu => self.factor_lu(report),
+            Method::SymmetricPreconditioned => {
+                self.fill_symmetric_part();
+                self.factor_ldlt(report) || {
+                    self.stats.lu_fallbacks += 1;
+                    self.factor_lu(report)
+                }
+            }
+        };
+        self.factored
+    }
+
+    /// S = (K + K^T) / 2 (lower triangle, regularised as K) from the values of K.
+    fn fill_symmetric_part(&mut self) {
+        // Entry (a, b) of block k of K with the regularisation (CSC layout of `factor`).
+        let kv = |k: usize, a: usize, b: usize| {
+            let cb = self.keys[k].1 as usize;
+            let nb = self.col_start[cb + 1] - self.col_start[cb];
+            self.values[36 * self.col_start[cb] + b * 6 * nb + 6 * self.rank[k] + a]
+        };
+        let mut pos = 0;
+        for cb in 0..self.n_blocks {
+            for b in 0..6 {
+                for k in self.col_start[cb]..self.col_start[cb + 1] {
+                    let rb = self.keys[k].0 as usize;
+                    if rb < cb {
+                        continue;
+                    }
+                    // The block (cb, rb) exists: the pattern is symmetric (`set_pattern`).
+                    let kt = self.index[&(cb as u32, rb as u32)];
+                    let a0 = if rb == cb { b } else { 0 };
+                    for a in a0..6 {
+                        self.sym_values[pos] = 0.5 * (kv(k, a, b) + kv(kt, b, a));
+                        pos += 1;
+                    }
+                }
+            }
+        }
+        debug_assert_eq!(pos, self.sym_values.len());
+    }
+
+    /// LU of K (symbolic on the first call for a pattern).
+    fn factor_lu(&mut self, report: &mut QuasiStaticReport) -> bool {
         let n = 6 * self.n_blocks;
         let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
         if self.symbolic.is_none() {
+            let t0 = Instant::now();
             let params = LuSymbolicParams {
                 supernodal_flop_ratio_threshold: SUPERNODAL,
                 ..Default::default()
@@ -244,6 +473,7 @@ impl BlockLu {
                         Some(MemBuffer::new(s.solve_in_place_scratch::<f64>(1, Par::Seq)));
                     self.symbolic = Some(s);
                     report.symbolic_factorizations += 1;
+                    self.stats.symbolic_time_s += t0.elapsed().as_secs_f64();
                 }
                 Err(_) => return false,
             }
@@ -252,7 +482,7 @@ impl BlockLu {
             return false;
         };
         let mat = SparseColMatRef::new(sym, &self.values);
-        self.factored = symbolic
+        self.lu_valid = symbolic
             .factorize_numeric_lu(
                 &mut self.numeric,
                 mat,
@@ -261,13 +491,121 @@ impl BlockLu {
                 Default::default(),
             )
             .is_ok();
-        self.factored
+        self.lu_valid
     }
 
-    /// Solves K x = rhs in place with the kept factorisation.
+    /// LDL^T of S (symbolic with AMD on the first call for a pattern); false on a zero
+    /// pivot.
+    fn factor_ldlt(&mut self, report: &mut QuasiStaticReport) -> bool {
+        let n = 6 * self.n_blocks;
+        let sym =
+            SymbolicSparseColMatRef::new_checked(n, n, &self.sym_col_ptr, None, &self.sym_row_idx);
+        if self.chol_symbolic.is_none() {
+            let t0 = Instant::now();
+            match factorize_symbolic_cholesky(
+                sym,
+                Side::Lower,
+                SymmetricOrdering::Amd,
+                CholeskySymbolicParams::default(),
+            ) {
+                Ok(c) => {
+                    self.chol_scratch = Some(MemBuffer::new(StackReq::any_of(&[
+                        c.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
+                        c.solve_in_place_scratch::<f64>(1, Par::Seq),
+                    ])));
+                    self.chol_values = vec![0.0; c.len_val()];
+                    self.stats.ldlt_factor_values = c.len_val();
+                    self.chol_symbolic = Some(c);
+                    report.symbolic_factorizations += 1;
+                    self.stats.symbolic_time_s += t0.elapsed().as_secs_f64();
+                }
+                Err(_) => return false,
+            }
+        }
+        let (Some(symbolic), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
+            return false;
+        };
+        let mat = SparseColMatRef::new(sym, &self.sym_values);
+        self.stats.ldlt_factorizations += 1;
+        symbolic
+            .factorize_numeric_ldlt(
+                &mut self.chol_values,
+                mat,
+                Side::Lower,
+                LdltRegularization::default(),
+                Par::Seq,
+                MemStack::new(scratch),
+                Default::default(),
+            )
+            .is_ok()
+    }
+
+    /// Solves K x = rhs by BiCGStab preconditioned with the LDL^T of S; false (rhs
+    /// unchanged) when it does not reach [`ITERATIVE_TOLERANCE`].
+    fn solve_iterative(&mut self, rhs: &mut [f64]) -> bool {
+        let n = rhs.len();
+        let Some(cs) = &self.chol_symbolic else {
+            return false;
+        };
+        let precond = LdltPrecond {
+            ldlt: LdltRef::new(cs, &self.chol_values),
+        };
+        let kmat = SparseColMatRef::new(
+            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
+            &self.values,
+        );
+        let left = IdentityPrecond { dim: n };
+        let scratch = self.bicg_scratch.get_or_insert_with(|| {
+            MemBuffer::new(bicgstab_scratch(left, &precond, kmat, 1, Par::Seq))
+        });
+        self.x.clear();
+        self.x.resize(n, 0.0);
+        let params = BicgParams {
+            // `MaybeNonZero` with x = 0: faer 0.24.4's `Zero` leaves its residual vector
+            // uninitialised (it sets r = b - A x only for `MaybeNonZero`).
+            initial_guess: InitialGuessStatus::MaybeNonZero,
+            abs_tolerance: 0.0,
+            rel_tolerance: self.tolerance,
+            max_iters: ITERATIVE_MAX_ITERS,
+            ..Default::default()
+        };
+        let result = bicgstab(
+            MatMut::from_column_major_slice_mut(&mut self.x, n, 1),
+            left,
+            &precond,
+            kmat,
+            MatRef::from_column_major_slice(rhs, n, 1),
+            params,
+            |_| {},
+            Par::Seq,
+            MemStack::new(scratch),
+        );
+        self.stats.iterative_solves += 1;
+        match result {
+            Ok(info) => {
+                self.stats.iterative_iterations += info.iter_count as u32;
+                rhs.copy_from_slice(&self.x);
+                true
+            }
+            Err(_) => false,
+        }
+    }
+
+    /// Solves K x = rhs in place with the kept factorisation (module docs: the LU of K, or
+    /// BiCGStab preconditioned by the LDL^T of S with the LU as fallback).
     pub fn solve(&mut self, rhs: &mut [f64]) {
         if !self.factored {
             return;
+        }
+        if self.method == Method::SymmetricPreconditioned && !self.lu_valid {
+            if self.solve_iterative(rhs) {
+                return;
+            }
+            self.stats.lu_fallbacks += 1;
+            if !self.factor_lu(&mut QuasiStaticReport::default()) {
+                self.factored = false;
+                return;
+            }
         }
         let (Some(symbolic), Some(scratch)) = (&self.symbolic, &mut self.solve_scratch) else {
             return;
@@ -282,6 +620,19 @@ impl BlockLu {
         );
     }
 
+    /// The linear solver's counters (diagnostics and benchmarks; not yet in the report).
+    #[cfg_attr(not(test), allow(dead_code))]
+    pub fn stats(&self) -> SolverStats {
+        self.stats
+    }
+
+    /// Uses `method` whatever the size (`None`: by size, module docs); takes effect at the
+    /// next `set_pattern`.
+    #[cfg(test)]
+    pub fn set_method_override(&mut self, method: Option<Method>) {
+        self.method_override = method;
+    }
+
     /// The assembled tangent (no regularisation) as a dense row-major n x n matrix.
     pub fn to_dense(&self, out: &mut [f64], n: usize) {
         out.fill(0.0);
@@ -291,6 +642,187 @@ impl BlockLu {
                     out[(6 * rb as usize + a) * n + 6 * cb as usize + b] =
                         self.blocks[k][6 * a + b];
                 }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::{Eval, World};
+    use super::*;
+    use crate::model::Params;
+    use crate::structure::StructureKind;
+
+    /// Assembles the tangent of `structure` at the committed state with the top platen at
+    /// `u_m` and zero increment.
+    fn assembled(
+        structure: StructureKind,
+        u_m: f64,
+        trial_m: f64,
+        method: Method,
+    ) -> (BlockLu, Vec<f64>) {
+        let params = Params::default();
+        let s = structure.build(&params).unwrap();
+        let mut w = World::new(&params, &s).unwrap();
+        let layout = w.layout();
+        let c = w.committed();
+        // A trial increment away from equilibrium (translations up to `trial_m`, rotations
+        // up to trial_m / 2 mm), fixed pseudo-random: it makes the co-rotational terms of
+        // the tangent unsymmetric.
+        let du: Vec<f64> = (0..6 * layout.free.len())
+            .map(|k| {
+                let s = (1.7 * k as f64).sin();
+                if k % 6 < 3 {
+                    trial_m * s
+                } else {
+                    trial_m / 2e-3 * s
+                }
+            })
+            .collect();
+        let mut lu = BlockLu::default();
+        lu.set_method_override(Some(method));
+        if let Ok(t) = std::env::var("QL_TOL") {
+            lu.tolerance = t.parse().unwrap();
+        }
+        w.set_trial(&layout, &c, &du, u_m, 1.0);
+        let mut e = Eval::default();
+        w.evaluate(&layout, &c, &du, 1.0, &mut e, Some(&mut lu));
+        let mut r = e.r.clone();
+        for (k, &p) in e.pinned.iter().enumerate() {
+            if p {
+                r[6 * k..6 * k + 6].fill(0.0);
+            }
+        }
+        (lu, r)
+    }
+
+    /// ||K x - r|| / ||r|| with the regularised K of the last factorisation.
+    fn relative_residual(lu: &BlockLu, x: &[f64], r: &[f64]) -> f64 {
+        let mut kx = vec![0.0; r.len()];
+        for col in 0..r.len() {
+            for p in lu.col_ptr[col]..lu.col_ptr[col + 1] {
+                kx[lu.row_idx[p]] += lu.values[p] * x[col];
+            }
+        }
+        let num: f64 = kx.iter().zip(r).map(|(a, b)| (a - b).powi(2)).sum();
+        let den: f64 = r.iter().map(|b| b * b).sum();
+        (num / den).sqrt()
+    }
+
+    /// ||K - K^T||_F / ||K||_F of the assembled tangent (no regularisation).
+    fn asymmetry(lu: &BlockLu) -> f64 {
+        let (mut num, mut den) = (0.0, 0.0);
+        for (k, &(rb, cb)) in lu.keys.iter().enumerate() {
+            let kt = lu.index[&(cb, rb)];
+            for a in 0..6 {
+                for b in 0..6 {
+                    let v = lu.blocks[k][6 * a + b];
+                    num += (v - lu.blocks[kt][6 * b + a]).powi(2);
+                    den += v * v;
+                }
+            }
+        }
+        (num / den).sqrt()
+    }
+
+    /// The iterative method solves the very system the LU solves: on the cube's tangent
+    /// with the platen 20 um down and a trial increment of up to 1 um (Hertz platen
+    /// contacts, bonds deformed; ||K - K^T|| / ||K|| = 2e-2, printed), both solutions
+    /// of K x = r satisfy it to 1e-9 relative and agree to 1e-7 relative. The LU's own
+    /// accuracy bounds the tolerance: K carries the 1e-8 regularisation of its
+    /// zero-stiffness modes, so its condition number is about 1e8 and solutions agree to
+    /// about cond x eps ~ 1e-8. Catches a wrong symmetric part (transposed block, missed
+    /// block below the diagonal), a wrong preconditioner application and a solve that
+    /// returns the preconditioned vector instead of the solution of K x = r.
+    #[test]
+    fn iterative_method_solves_the_lu_system() {
+        let kind = StructureKind::CubicTetrahedral;
+        let (mut lu, r) = assembled(kind.clone(), 20e-6, 1e-6, Method::Lu);
+        let (mut it, r2) = assembled(kind, 20e-6, 1e-6, Method::SymmetricPreconditioned);
+        // Tighter than the solver's 1e-6, to compare the solutions themselves.
+        it.tolerance = 1e-12;
+        assert_eq!(r, r2);
+        let mut report = QuasiStaticReport::default();
+        assert!(lu.factor(&mut report));
+        assert!(it.factor(&mut report));
+        let asym = asymmetry(&it);
+        println!("cube: ||K - K^T|| / ||K|| = {asym:.2e}");
+        let (mut x_lu, mut x_it) = (r.clone(), r.clone());
+        lu.solve(&mut x_lu);
+        it.solve(&mut x_it);
+        let s = it.stats();
+        assert_eq!(s.lu_fallbacks, 0, "{s:?}");
+        assert_eq!(s.iterative_solves, 1);
+        assert!(s.iterative_iterations >= 1);
+        let (res_lu, res_it) = (
+            relative_residual(&lu, &x_lu, &r),
+            relative_residual(&it, &x_it, &r),
+        );
+        let diff = x_lu
+            .iter()
+            .zip(&x_it)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / x_lu.iter().map(|a| a * a).sum::<f64>().sqrt();
+        println!("residual LU {res_lu:.2e}, iterative {res_it:.2e} ({} iterations); solutions differ by {diff:.2e}", s.iterative_iterations);
+        assert!(res_lu < 1e-9 && res_it < 1e-9);
+        assert!(diff < 1e-7);
+    }
+
+    /// Survey of the two methods on diamond blocks (`QL_CELLS`, default 5 and 7 cells per
+    /// edge; 11 gives 11,404 particles): nnz of K, its asymmetry, symbolic and numeric
+    /// factorisation times, fill of the LDL^T, solve times and iterations. Prints, asserts
+    /// only that both solve K x = r. `QL_METHODS=lu,it` chooses the methods.
+    #[test]
+    #[ignore = "survey: minutes on the largest block; run with --ignored --nocapture"]
+    fn large_block_survey() {
+        let cells: Vec<usize> = std::env::var("QL_CELLS")
+            .unwrap_or_else(|_| "5,7".into())
+            .split(',')
+            .map(|c| c.trim().parse().unwrap())
+            .collect();
+        let methods = std::env::var("QL_METHODS").unwrap_or_else(|_| "lu,it".into());
+        // Trial increment amplitude (m): 0 gives the symmetric tangent of the committed
+        // state, larger values unsymmetric ones.
+        let amp: f64 = std::env::var("QL_AMP")
+            .map(|a| a.parse().unwrap())
+            .unwrap_or(0.0);
+        for n in cells {
+            for m in methods.split(',') {
+                let method = match m {
+                    "lu" => Method::Lu,
+                    _ => Method::SymmetricPreconditioned,
+                };
+                let t0 = Instant::now();
+                let (mut lu, r) = assembled(StructureKind::DiamondBlock(n), 2e-6, amp, method);
+                let t_asm = t0.elapsed().as_secs_f64();
+                let mut report = QuasiStaticReport::default();
+                let t0 = Instant::now();
+                assert!(lu.factor(&mut report));
+                let t_first = t0.elapsed().as_secs_f64();
+                let t0 = Instant::now();
+                assert!(lu.factor(&mut report));
+                let t_numeric = t0.elapsed().as_secs_f64();
+                let mut x = r.clone();
+                let t0 = Instant::now();
+                lu.solve(&mut x);
+                let t_solve = t0.elapsed().as_secs_f64();
+                let s = lu.stats();
+                println!(
+                    "cells {n} ({} free particles, {} unknowns) {method:?}: nnz(K) {}, asymmetry {:.2e}, assembly {t_asm:.2} s, symbolic {:.2} s, first factorisation {t_first:.2} s, numeric {t_numeric:.2} s, LDL^T values {}, solve {t_solve:.3} s ({} BiCGStab iterations, {} LU fallbacks), residual {:.1e}",
+                    lu.n_blocks,
+                    6 * lu.n_blocks,
+                    s.matrix_nnz,
+                    asymmetry(&lu),
+                    s.symbolic_time_s,
+                    s.ldlt_factor_values,
+                    s.iterative_iterations,
+                    s.lu_fallbacks,
+                    relative_residual(&lu, &x, &r)
+                );
+                assert!(relative_residual(&lu, &x, &r) < 2.0 * lu.tolerance.max(1e-9));
             }
         }
     }

@@ -1,0 +1,42 @@
+//! The quasi-static solver on a block of >= 10^4 particles (issue 11): a survey, not a
+//! check. `#[ignore]`d (minutes); run with
+//! `QL_CELLS=11 QL_STEPS=5 cargo test --release --test quasi_static_large -- --ignored --nocapture`.
+//! Prints per communication step (0 -> 1 mm in 500 steps, 2 um each) the Newton iterations,
+//! factorisations and their time, and the wall time; asserts only convergence.
+
+use agglomerate_fmu::model::{Params, QuasiStaticOutcome, World};
+use agglomerate_fmu::structure::StructureKind;
+use std::time::Instant;
+
+#[test]
+#[ignore = "survey: minutes; run with --ignored --nocapture"]
+fn diamond_block_first_steps() {
+    let env = |k: &str, d: usize| std::env::var(k).map_or(d, |v| v.parse().unwrap());
+    let cells = env("QL_CELLS", 11);
+    let steps = env("QL_STEPS", 3);
+    let params = Params::default();
+    let s = StructureKind::DiamondBlock(cells).build(&params).unwrap();
+    let mut w = World::new(&params, &s).unwrap();
+    println!("diamond_block_{cells}: {} particles", s.centres_m.len());
+    let total = Instant::now();
+    for k in 1..=steps {
+        let u = 1e-3 * k as f64 / 500.0;
+        let t0 = Instant::now();
+        let r = match w.equilibrate(u, 1e-3).unwrap() {
+            QuasiStaticOutcome::Converged(r) => r,
+            other => panic!("step {k}: {other:?}"),
+        };
+        let f = w.observables().reaction_force_n;
+        println!(
+            "step {k} (u = {:.1} um): {:.1} s, {} Newton, {} factorisations ({:.2} s each), {} sub-increments, solves {:.1} s, F = {f:.6e} N",
+            u * 1e6,
+            t0.elapsed().as_secs_f64(),
+            r.newton_iterations,
+            r.factorizations,
+            r.factorization_time_s / r.factorizations.max(1) as f64,
+            r.sub_increments,
+            r.solve_time_s,
+        );
+    }
+    println!("{steps} steps: {:.1} s", total.elapsed().as_secs_f64());
+}
