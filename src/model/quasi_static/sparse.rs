@@ -112,7 +112,12 @@ pub struct SolverStats {
 }
 
 /// Free particles from which the iterative method is used (module docs). Measured on
-/// diamond blocks (`sparse::tests::large_block_survey`, in this module's docs there).
+/// diamond blocks (`tests::large_block_survey`, loaded machine, one thread), numeric
+/// factorisation LU / LDL^T of S: 0.33 s / 0.04 s at 1,162 particles, 2.4 s / 0.37 s at
+/// 3,056, 64 s / 14 s at 11,404 (peak memory 4.2 GB / 0.7 GB); one LU solve costs about one
+/// BiCGStab iteration (0.06 s at 3,056), and BiCGStab takes 1 to 6 iterations to 1e-6, so
+/// with few solves per factorisation the iterative method is cheaper from about 1,000
+/// particles on; with many (a factorisation kept over many steps) the LU's solves are.
 pub const ITERATIVE_MIN_BLOCKS: usize = 1000;
 /// Relative residual ||K x - r|| / ||r|| at which BiCGStab stops. The Newton loop already
 /// solves with a kept (older) tangent while the residual contracts by REUSE_RATE = 0.5 per
