@@ -121,10 +121,12 @@ pub struct SolverStats {
 pub const ITERATIVE_MIN_BLOCKS: usize = 1000;
 /// Relative residual ||K x - r|| / ||r|| at which BiCGStab stops. The Newton loop already
 /// solves with a kept (older) tangent while the residual contracts by REUSE_RATE = 0.5 per
-/// iteration, so its step is in error by far more than 1e-6 of the current K^-1 r; the
-/// residual and the convergence criterion are evaluated exactly whatever the step. On a
-/// 3,056-particle block this takes 6 BiCGStab iterations against 11 for 1e-12.
-pub const ITERATIVE_TOLERANCE: f64 = 1e-6;
+/// iteration, so its step is in error by far more than 1e-4 of the current K^-1 r; the
+/// residual and the convergence criterion are evaluated exactly whatever the step.
+/// Measured on `diamond_block_11`, first three steps (`tests/quasi_static_large.rs`,
+/// loaded machine): 1e-4 and 1e-6 give the same Newton iterations (15, 9, 8) and reaction
+/// forces to 7 digits, with solve times 30 s / 27 s / 19 s against 40 s / 33 s / 30 s.
+pub const ITERATIVE_TOLERANCE: f64 = 1e-4;
 /// BiCGStab iterations before the LU fallback.
 pub const ITERATIVE_MAX_ITERS: usize = 40;
 
