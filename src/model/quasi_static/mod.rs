@@ -57,8 +57,17 @@
 //! tangent is assembled and factorised at the current iterate. The symbolic LU is reused
 //! while the sparsity pattern (free particle blocks coupled by intact bonds and by the
 //! neighbour list's candidate pairs) does not change. A step with a fresh tangent that
-//! increases the residual is halved (at most [`LINE_SEARCH_HALVINGS`] times). The
-//! predictor extrapolates the last converged increment linearly in the platen displacement.
+//! increases the residual is halved (at most [`LINE_SEARCH_HALVINGS`] times). Between
+//! factorisations the step is taken with the kept LU corrected by the secant pairs of the
+//! last accepted iterations (module `secant`, at most [`secant::MEMORY`] pairs, kept across
+//! calls, dropped at every new factorisation and after a cut): exact on the span of those
+//! pairs, so the drift of the tangent since its factorisation (mostly the Hertz stiffness
+//! of the contacts growing with their overlap) costs fewer iterations and fewer
+//! factorisations; a corrected step that does not reduce the residual is retried without
+//! the pairs before the tangent is refactorised. The predictor extrapolates the last
+//! [`PREDICTOR_POINTS`] converged increments by the Lagrange polynomial in the platen
+//! displacement (quadratic; higher degrees amplify the round-off of the converged states
+//! and were slower on the cube and spherical_random).
 //! An attempt ends early (fail fast) when the residual is not finite, or when it has not
 //! dropped below [`STAGNATION_RATE`] of its value [`STAGNATION_ITERATIONS`] iterations
 //! earlier.
@@ -114,6 +123,7 @@
 
 mod dual;
 mod linearize;
+mod secant;
 mod sparse;
 
 use std::time::Instant;
@@ -204,13 +214,12 @@ pub struct QuasiStaticLinearization {
 #[derive(Default)]
 pub struct Cache {
     lu: BlockLu,
-    /// Last converged increment per free particle (dx, theta) and its platen increment.
-    last_increment: Vec<f64>,
-    last_platen_increment_m: f64,
-    /// The converged increment before the last one (for the quadratic predictor).
-    previous_increment: Vec<f64>,
-    previous_platen_increment_m: f64,
+    /// The last converged increments, the latest first: per free particle (dx, theta), and
+    /// the platen increment (m) of each (for the predictor, at most [`PREDICTOR_POINTS`]).
+    increments: std::collections::VecDeque<(Vec<f64>, f64)>,
     last_free: Vec<usize>,
+    /// Secant pairs correcting the kept factorisation (module `secant`).
+    secant: secant::Secant,
 }
 
 impl Clone for Cache {
@@ -330,8 +339,8 @@ impl World {
             let mid = 0.5 * (lo + hi);
             self.restore(&start);
             // The solves of the bisection all start from the call's state: the last one,
-            // scaled, is the predictor (not a path of two increments).
-            cache.previous_increment.clear();
+            // scaled, is the predictor (not a path of several increments).
+            cache.increments.truncate(1);
             let u = u0 + mid * (displacement_m - u0);
             if self.solve_to(cache, &layout, u0, u, mid * duration_s, &mut report)? {
                 hi = mid;
@@ -518,8 +527,8 @@ impl World {
                     }
                     step *= 0.5;
                     // The extrapolation may be what failed: predict nothing after a cut.
-                    cache.last_increment.clear();
-                    cache.previous_increment.clear();
+                    cache.increments.clear();
+                    cache.secant.clear();
                 }
             }
         }
@@ -539,28 +548,14 @@ impl World {
     ) -> Attempt {
         let n = 6 * layout.free.len();
         let du_platen = u_m - c.u_m;
-        // Predictor: the path of the last two converged increments extrapolated to this
-        // platen increment, quadratically in the platen displacement (linearly with one).
+        // Predictor: the path through the committed state and the last converged increments
+        // extrapolated to this platen increment, by the Lagrange polynomial in the platen
+        // displacement through those points (module docs, "Newton strategy").
         let mut du = vec![0.0; n];
-        let (a, b) = (
-            cache.last_platen_increment_m,
-            cache.previous_platen_increment_m,
-        );
-        if cache.last_free == layout.free && cache.last_increment.len() == n && a != 0.0 {
-            let s = du_platen;
-            if cache.previous_increment.len() == n && b != 0.0 && (a + b) != 0.0 {
-                // Quadratic through (0, 0), (-a, -d1), (-a - b, -d1 - d2), at s (Lagrange).
-                let w1 = s * (s + a + b) / (a * b);
-                let w2 = s * (s + a) / ((a + b) * b);
-                for k in 0..n {
-                    let (d1, d2) = (cache.last_increment[k], cache.previous_increment[k]);
-                    du[k] = w1 * d1 - w2 * (d1 + d2);
-                }
-            } else {
-                for (d, l) in du.iter_mut().zip(&cache.last_increment) {
-                    *d = s / a * l;
-                }
-            }
+        if cache.last_free == layout.free {
+            predict(&cache.increments, n, du_platen, &mut du);
+        } else {
+            cache.secant.clear();
         }
         let r_p = layout.radius_m.iter().cloned().fold(0.0, f64::max);
         // Round-off floor of the residual (module docs, "Convergence criterion").
@@ -581,6 +576,17 @@ impl World {
         }
         let mut step = vec![0.0; n];
         let mut trial = vec![0.0; n];
+        let mut r_old = vec![0.0; n];
+        // Weights of the residual norm (torques over the particle radius).
+        let w: Vec<f64> = (0..n)
+            .map(|k| {
+                if k % 6 < 3 {
+                    1.0
+                } else {
+                    1.0 / layout.radius_m[k / 6]
+                }
+            })
+            .collect();
         let mut fresh = false;
         let mut need_refactor = !cache.lu.is_factored(n);
         let mut last_energy = f64::INFINITY;
@@ -630,16 +636,24 @@ impl World {
                     }
                     fresh = true;
                     need_refactor = false;
+                    // The secant pairs corrected the previous factorisation.
+                    cache.secant.clear();
                 }
-                step.clone_from(&e.r);
-                for (k, &pinned) in e.pinned.iter().enumerate() {
-                    if pinned {
-                        step[6 * k..6 * k + 6].fill(0.0);
-                    }
+                // The step H r with the secant-corrected inverse (module `secant`).
+                let secant_used = cache.secant.len() > 0;
+                if secant_used {
+                    cache.secant.project(&e.r, &w, &mut step);
+                } else {
+                    step.clone_from(&e.r);
                 }
+                zero_pinned(&e.pinned, &mut step);
                 let t0 = Instant::now();
                 cache.lu.solve(&mut step);
                 report.solve_time_s += t0.elapsed().as_secs_f64();
+                if secant_used {
+                    cache.secant.correct(&mut step);
+                    zero_pinned(&e.pinned, &mut step);
+                }
                 let energy = step.iter().zip(&e.r).map(|(a, b)| a * b).sum::<f64>().abs();
                 if small && energy <= tol_e {
                     // The residual is within tolerance and the correction it asks for has
@@ -649,6 +663,7 @@ impl World {
                     return converged_at(cache, layout, &du, du_platen);
                 }
                 let norm_old = e.norm_n;
+                r_old.clone_from(&e.r);
                 let mut alpha = 1.0;
                 let mut accepted = false;
                 for _ in 0..=LINE_SEARCH_HALVINGS {
@@ -667,15 +682,24 @@ impl World {
                     }
                     alpha *= 0.5;
                 }
-                if !accepted && !fresh && attempts < 2 {
-                    // A kept factorisation that does not reduce the residual: refactor at
-                    // the current iterate and retry the step.
+                if !accepted && !fresh && attempts < 3 {
+                    // A kept factorisation that does not reduce the residual: retry the
+                    // step without the secant pairs if it had them, else refactor at the
+                    // current iterate and retry.
                     let mut t = std::mem::take(e);
                     eval_at(self, &du, &mut t, None);
                     *e = t;
-                    need_refactor = true;
+                    if secant_used {
+                        cache.secant.clear();
+                    } else {
+                        need_refactor = true;
+                    }
                     continue;
                 }
+                for k in 0..n {
+                    step[k] = trial[k] - du[k];
+                }
+                cache.secant.push(&step, &r_old, &e.r, &w);
                 du.clone_from(&trial);
                 last_energy = alpha * energy;
                 let rate = e.norm_n / norm_old;
@@ -1065,17 +1089,89 @@ impl Components {
     }
 }
 
+fn zero_pinned(pinned: &[bool], v: &mut [f64]) {
+    for (k, &p) in pinned.iter().enumerate() {
+        if p {
+            v[6 * k..6 * k + 6].fill(0.0);
+        }
+    }
+}
+
 /// Records a converged increment for the predictor.
 fn converged_at(cache: &mut Cache, layout: &Layout, du: &[f64], du_platen: f64) -> Attempt {
     if du_platen != 0.0 {
-        std::mem::swap(&mut cache.previous_increment, &mut cache.last_increment);
-        cache.previous_platen_increment_m = cache.last_platen_increment_m;
-        cache.last_increment.clear();
-        cache.last_increment.extend_from_slice(du);
-        cache.last_platen_increment_m = du_platen;
-        cache.last_free.clone_from(&layout.free);
+        if cache.last_free != layout.free {
+            cache.increments.clear();
+            cache.last_free.clone_from(&layout.free);
+        }
+        let points = PREDICTOR_POINTS;
+        let mut slot = if cache.increments.len() >= points {
+            cache
+                .increments
+                .pop_back()
+                .map(|(v, _)| v)
+                .unwrap_or_default()
+        } else {
+            Vec::new()
+        };
+        slot.clear();
+        slot.extend_from_slice(du);
+        cache.increments.push_front((slot, du_platen));
     }
     Attempt::Converged
+}
+
+/// Increments kept for the predictor: a polynomial of degree PREDICTOR_POINTS through the
+/// committed state and that many earlier converged states.
+pub const PREDICTOR_POINTS: usize = 2;
+
+/// The predictor (module docs, "Newton strategy"): the states s_0 = 0 (the committed one,
+/// increment 0), s_1 = -a_1 (increment -d_1), s_2 = -a_1 - a_2 (-d_1 - d_2), ... of the
+/// last converged increments d_k with platen increments a_k (latest first), interpolated by
+/// the Lagrange polynomial in the platen displacement and evaluated at s = `du_platen`.
+/// Zero without a usable history.
+fn predict(
+    increments: &std::collections::VecDeque<(Vec<f64>, f64)>,
+    n: usize,
+    du_platen: f64,
+    du: &mut [f64],
+) {
+    du.fill(0.0);
+    let m = increments
+        .iter()
+        .take_while(|(d, a)| d.len() == n && *a != 0.0)
+        .count();
+    if m == 0 || du_platen == 0.0 {
+        return;
+    }
+    // Abscissae s_0 .. s_m.
+    let mut s = [0.0f64; 8];
+    let m = m.min(s.len() - 1);
+    for k in 1..=m {
+        s[k] = s[k - 1] - increments[k - 1].1;
+    }
+    // Lagrange weights L_j(du_platen), j = 0..m; point j > 0 is the negative cumulative
+    // increment -(d_1 + ... + d_j); point 0 is zero.
+    let mut cum_weight = [0.0f64; 8];
+    for j in 1..=m {
+        let mut l = 1.0;
+        for i in 0..=m {
+            if i != j {
+                l *= (du_platen - s[i]) / (s[j] - s[i]);
+            }
+        }
+        cum_weight[j] = l;
+    }
+    // sum_j L_j (-(d_1 + .. + d_j)) = -sum_k d_k sum_{j >= k} L_j.
+    for k in (1..m).rev() {
+        cum_weight[k] += cum_weight[k + 1];
+    }
+    for k in 1..=m {
+        let w = -cum_weight[k];
+        for (o, d) in du.iter_mut().zip(&increments[k - 1].0) {
+            *o += w * d;
+        }
+    }
 }
 
 /// The mutable state restored after a failed attempt or between bisection solves.
