@@ -262,6 +262,8 @@ struct Eval {
     bottom_n: f64,
     /// Free particles held by nothing (by free index).
     pinned: Vec<bool>,
+    /// Work buffers of the connected components.
+    groups: Components,
 }
 
 /// Degrees-of-freedom layout of one call.
@@ -587,6 +589,7 @@ impl World {
                 }
             })
             .collect();
+        let inv_w: Vec<f64> = w.iter().map(|v| 1.0 / v).collect();
         let mut fresh = false;
         let mut need_refactor = !cache.lu.is_factored(n);
         let mut last_energy = f64::INFINITY;
@@ -642,7 +645,7 @@ impl World {
                 // The step H r with the secant-corrected inverse (module `secant`).
                 let secant_used = cache.secant.len() > 0;
                 if secant_used {
-                    cache.secant.project(&e.r, &w, &mut step);
+                    cache.secant.project(&e.r, &w, &inv_w, &mut step);
                 } else {
                     step.clone_from(&e.r);
                 }
@@ -794,7 +797,8 @@ impl World {
         }
         // Connected components through intact bonds and active contacts, and whether each is
         // anchored (a platen contact or a held particle): the singular-case rule.
-        let mut groups = Components::new(n_p);
+        let mut groups = std::mem::take(&mut e.groups);
+        groups.reset(n_p);
         for i in 0..n_p {
             if p.constraint[i] != Constraint::Free {
                 groups.anchor(i);
@@ -989,10 +993,10 @@ impl World {
         e.r.clear();
         e.r.resize(6 * n_free, 0.0);
         e.pinned.clear();
-        let pinned_particles = groups.pinned();
+        groups.find_pinned();
         let mut norm2 = 0.0;
         for (k, &i) in layout.free.iter().enumerate() {
-            let pinned = pinned_particles[i];
+            let pinned = groups.pinned[i];
             e.pinned.push(pinned);
             if pinned {
                 continue;
@@ -1005,6 +1009,7 @@ impl World {
             }
         }
         e.norm_n = norm2.sqrt();
+        e.groups = groups;
         if let Some(lu) = lu {
             lu.set_pinned(&e.pinned);
         }
@@ -1029,19 +1034,25 @@ impl World {
 
 /// Connected components of particles (union-find with path halving and union by size)
 /// and whether each is anchored (module docs, "Singular cases").
+#[derive(Default)]
 struct Components {
     parent: Vec<u32>,
     size: Vec<u32>,
     anchored: Vec<bool>,
+    seen: Vec<bool>,
+    /// Per particle, after [`Self::find_pinned`]: whether it is pinned.
+    pinned: Vec<bool>,
 }
 
 impl Components {
-    fn new(n: usize) -> Self {
-        Self {
-            parent: (0..n as u32).collect(),
-            size: vec![1; n],
-            anchored: vec![false; n],
-        }
+    /// `n` particles, each its own component, none anchored (buffers reused).
+    fn reset(&mut self, n: usize) {
+        self.parent.clear();
+        self.parent.extend(0..n as u32);
+        self.size.clear();
+        self.size.resize(n, 1);
+        self.anchored.clear();
+        self.anchored.resize(n, false);
     }
 
     fn root(&mut self, mut i: usize) -> usize {
@@ -1074,10 +1085,14 @@ impl Components {
     /// Per particle: whether it is the pinned one of its component, i.e. the lowest-index
     /// particle of a component that is not anchored (all particles of such a component are
     /// free, since a held particle anchors its component).
-    fn pinned(&mut self) -> Vec<bool> {
+    fn find_pinned(&mut self) {
         let n = self.parent.len();
-        let mut seen = vec![false; n];
-        let mut pinned = vec![false; n];
+        let mut seen = std::mem::take(&mut self.seen);
+        let mut pinned = std::mem::take(&mut self.pinned);
+        seen.clear();
+        seen.resize(n, false);
+        pinned.clear();
+        pinned.resize(n, false);
         for i in 0..n {
             let r = self.root(i);
             if !self.anchored[r] && !seen[r] {
@@ -1085,7 +1100,8 @@ impl Components {
                 pinned[i] = true;
             }
         }
-        pinned
+        self.seen = seen;
+        self.pinned = pinned;
     }
 }
 

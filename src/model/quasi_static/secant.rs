@@ -53,6 +53,8 @@ pub struct Secant {
     /// Work: Cholesky factor (row-major, m x m) and W r.
     chol: Vec<f64>,
     rw: Vec<f64>,
+    slots: Vec<(u64, usize)>,
+    kept: Vec<bool>,
 }
 
 /// Dot product with four partial sums (vectorises; the order is fixed, so results are
@@ -126,33 +128,35 @@ impl Secant {
     }
 
     /// Writes r - Y g into `rhs` (to be solved with M), g the weighted least-squares
-    /// coefficients of `r` on the kept y; `w` the weights per unknown.
-    pub fn project(&mut self, r: &[f64], w: &[f64], rhs: &mut [f64]) {
+    /// coefficients of `r` on the kept y; `w` the weights per unknown and `inv_w` their
+    /// inverses.
+    pub fn project(&mut self, r: &[f64], w: &[f64], inv_w: &[f64], rhs: &mut [f64]) {
         rhs.copy_from_slice(r);
         self.order.clear();
         self.g.clear();
-        let mut slots: Vec<(u64, usize)> = (0..self.stamp.len())
-            .filter_map(|k| self.stamp[k].map(|t| (t, k)))
-            .collect();
-        if slots.is_empty() {
-            return;
-        }
+        let mut slots = std::mem::take(&mut self.slots);
+        slots.clear();
+        slots.extend((0..self.stamp.len()).filter_map(|k| self.stamp[k].map(|t| (t, k))));
         slots.sort_unstable_by(|a, b| b.cmp(a));
         self.order.extend(slots.iter().map(|&(_, k)| k));
+        self.slots = slots;
+        if self.order.is_empty() {
+            return;
+        }
         let m = self.order.len();
         self.rw.clear();
         self.rw.extend(r.iter().zip(w).map(|(a, b)| a * b));
         // b = Y^T W^2 r.
-        let mut b: Vec<f64> = self
-            .order
-            .iter()
-            .map(|&k| dot(&self.yw[k], &self.rw))
-            .collect();
+        let mut b = std::mem::take(&mut self.g);
+        b.clear();
+        b.extend(self.order.iter().map(|&k| dot(&self.yw[k], &self.rw)));
         // Cholesky of G (latest first), leaving out dependent pairs (zero row and column,
         // unit pivot, b = 0).
         self.chol.clear();
         self.chol.resize(m * m, 0.0);
-        let mut kept = vec![true; m];
+        let mut kept = std::mem::take(&mut self.kept);
+        kept.clear();
+        kept.resize(m, true);
         for i in 0..m {
             for j in 0..=i {
                 let mut v = self.gram[self.order[i] * MEMORY + self.order[j]];
@@ -201,12 +205,13 @@ impl Secant {
         // rhs = r - Y g = W^-1 (W r - (W Y) g).
         for (i, &k) in self.order.iter().enumerate() {
             if g[i] != 0.0 {
-                for ((o, y), wk) in rhs.iter_mut().zip(&self.yw[k]).zip(w) {
-                    *o -= g[i] * y / wk;
+                for ((o, y), iw) in rhs.iter_mut().zip(&self.yw[k]).zip(inv_w) {
+                    *o -= g[i] * y * iw;
                 }
             }
         }
         self.g = g;
+        self.kept = kept;
     }
 
     /// Adds S g of the last [`Self::project`] to `step` (the solve of its `rhs` with M).
@@ -246,7 +251,7 @@ mod tests {
         }
         let b = [1.0, -2.0, 0.5];
         let mut rhs = [0.0; 3];
-        sec.project(&b, &w, &mut rhs);
+        sec.project(&b, &w, &w, &mut rhs);
         // M = identity: the solve with M is rhs itself.
         let mut step = rhs;
         sec.correct(&mut step);
@@ -265,7 +270,7 @@ mod tests {
         sec.push(&[1.0, 0.0], &[2.0, 0.0], &zero, &[1.0; 2]);
         sec.push(&[2.0, 0.0], &[4.0, 0.0], &zero, &[1.0; 2]);
         let mut rhs = [0.0; 2];
-        sec.project(&[1.0, 1.0], &[1.0, 1.0], &mut rhs);
+        sec.project(&[1.0, 1.0], &[1.0, 1.0], &[1.0, 1.0], &mut rhs);
         // The later pair is used, the earlier (dependent) one left out.
         assert_eq!(sec.g.iter().filter(|g| **g != 0.0).count(), 1);
         // The y direction (1, 0) is projected out, (0, 1) is left for M.
