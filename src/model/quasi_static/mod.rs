@@ -59,7 +59,7 @@
 //! neighbour list's candidate pairs) does not change. A step with a fresh tangent that
 //! increases the residual is halved (at most [`LINE_SEARCH_HALVINGS`] times). Between
 //! factorisations the step is taken with the kept LU corrected by the secant pairs of the
-//! last accepted iterations (module `secant`, at most [`secant::MEMORY`] pairs, kept across
+//! last accepted iterations (module `secant`, at most `secant::MEMORY` = 8 pairs, kept across
 //! calls, dropped at every new factorisation and after a cut): exact on the span of those
 //! pairs, so the drift of the tangent since its factorisation (mostly the Hertz stiffness
 //! of the contacts growing with their overlap) costs fewer iterations and fewer
