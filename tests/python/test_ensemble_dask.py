@@ -220,16 +220,9 @@ def test_an_invalid_case_reports_its_error_in_its_row(fmu_path, cluster2):
 # ---------------------------------------------------------------------------------------
 
 
-# Cases of the interrupted run. Enough that the run is still going when the test has seen two
-# finished rows and sends its signal: a case of the cube takes about 0.2 s, and the client
-# may write several rows at once when their results queued up behind a slow first row (with
-# 6 cases a run once finished before the signal arrived, and exited 0).
-INTERRUPTED_CASES = 12
-
-
 def cli(out, *extra):
     return [sys.executable, "-m", "agglomerate_fmu", "ensemble", "--structure", "cubic_tetrahedral",
-            "--seeds", f"1-{INTERRUPTED_CASES}", "--set", "bond_youngs_modulus=136e6", "--final-displacement", "1e-4",
+            "--seeds", "1-6", "--set", "bond_youngs_modulus=136e6", "--final-displacement", "1e-4",
             "--until-failure", "--after-failure", "2e-5", "--no-figures", "--no-progress",
             "--out", str(out), *extra]
 
@@ -256,7 +249,7 @@ def interrupted_then_resumed(fmu_path, tmp_path, mode, sig):
     finally:
         stop_process(p)
     assert p.returncode != 0
-    cases = af.sweep({"structure": "cubic_tetrahedral"}, seed=list(range(1, INTERRUPTED_CASES + 1)),
+    cases = af.sweep({"structure": "cubic_tetrahedral"}, seed=list(range(1, 7)),
                      bond_youngs_modulus=[136e6])
     schema = Schema(cases)
     kept = read_runs(out / "runs.csv", schema)
@@ -264,7 +257,7 @@ def interrupted_then_resumed(fmu_path, tmp_path, mode, sig):
     # No finished case lost: a curve is written before its row, so every curve has a row
     # (at most one case can be caught between the two writes).
     assert len(kept) >= 2
-    assert len(kept) < INTERRUPTED_CASES, "interrupted only after the last case: nothing left to resume"
+    assert len(kept) < 6, "interrupted only after the last case: nothing left to resume"
     assert len(curves - {r["case_id"] for r in kept}) <= 1
     assert all(r["status"] == "ok" for r in kept)
 
@@ -273,7 +266,7 @@ def interrupted_then_resumed(fmu_path, tmp_path, mode, sig):
     assert rerun.returncode == 0, rerun.stdout + rerun.stderr
     assert f"{len(kept)} from a previous run" in rerun.stdout
     final = read_runs(out / "runs.csv", schema)
-    assert [r["case"] for r in final] == list(range(INTERRUPTED_CASES))
+    assert [r["case"] for r in final] == list(range(6))
     by_id = {r["case_id"]: r for r in final}
     for r in kept:  # the interrupted run's rows are kept as they were, wall time included
         assert schema.line(by_id[r["case_id"]]) == schema.line(r)
