@@ -236,6 +236,12 @@ def finished_rows(out):
 
 
 def interrupted_then_resumed(fmu_path, tmp_path, mode, sig):
+    if sig == signal.SIGINT and signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        # pytest started in the background by a shell without job control inherits SIGINT
+        # ignored, and so would the command line run below: it would not see the signal and
+        # finish with 0. A user's Ctrl-C reaches a process with the default disposition;
+        # a Python handler (unlike SIG_IGN) is reset to the default in the child.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     out = tmp_path / "out"
     env = {**os.environ, "AGGLOMERATE_FMU": str(fmu_path)}
     p = subprocess.Popen(cli(out, *mode), env=env, start_new_session=True,
