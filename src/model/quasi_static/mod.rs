@@ -122,6 +122,7 @@
 #![allow(clippy::needless_range_loop)] // index loops over parallel arrays read clearer
 
 mod dual;
+mod gmres;
 mod linearize;
 mod secant;
 mod sparse;
@@ -591,7 +592,7 @@ impl World {
             .collect();
         let inv_w: Vec<f64> = w.iter().map(|v| 1.0 / v).collect();
         let mut fresh = false;
-        let mut need_refactor = !cache.lu.is_factored(n);
+        let mut need_refactor = !cache.lu.is_factored(n) || cache.lu.prefers_current_tangent();
         let mut last_energy = f64::INFINITY;
         let mut history: Vec<f64> = Vec::with_capacity(MAX_ITERATIONS as usize + 1);
         for it in 0..=MAX_ITERATIONS {
@@ -626,10 +627,7 @@ impl World {
                     let t0 = Instant::now();
                     eval_at(self, &du, &mut t, Some(&mut cache.lu));
                     report.tangent_time_s += t0.elapsed().as_secs_f64();
-                    let t0 = Instant::now();
                     let ok = cache.lu.factor(report);
-                    report.factorization_time_s += t0.elapsed().as_secs_f64();
-                    report.factorizations += 1;
                     if !ok {
                         report.residual_evaluations += evals.get();
                         return Attempt::NotConverged {
@@ -651,7 +649,7 @@ impl World {
                 }
                 zero_pinned(&e.pinned, &mut step);
                 let t0 = Instant::now();
-                cache.lu.solve(&mut step);
+                cache.lu.solve(&mut step, report);
                 report.solve_time_s += t0.elapsed().as_secs_f64();
                 if secant_used {
                     cache.secant.correct(&mut step);
@@ -708,7 +706,7 @@ impl World {
                 let rate = e.norm_n / norm_old;
                 fresh = false;
                 // A slow contraction matters only while the residual is not yet small.
-                if rate > REUSE_RATE && e.norm_n > tol_r {
+                if (rate > REUSE_RATE || cache.lu.prefers_current_tangent()) && e.norm_n > tol_r {
                     need_refactor = true;
                 }
                 break;

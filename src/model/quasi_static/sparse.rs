@@ -5,17 +5,26 @@
 //!
 //! - Up to [`ITERATIVE_MIN_BLOCKS`] free particles: faer's sparse LU of K (COLAMD column
 //!   ordering, partial pivoting, supernodal).
-//! - From [`ITERATIVE_MIN_BLOCKS`] free particles on: faer's supernodal LDL^T of the
-//!   symmetric part S = (K + K^T) / 2 (AMD ordering of its pattern) as the right
-//!   preconditioner of BiCGStab on K itself (faer's `matrix_free::bicgstab`), to the
-//!   relative residual [`ITERATIVE_TOLERANCE`]. The answer is the solution of K x = r, as
-//!   with the LU, so Newton's iteration is unchanged; only the cost differs. faer's LU
-//!   bounds its fill by the Cholesky factor of K^T K (any row pivoting fits in it), which on
-//!   a three-dimensional lattice is many times the fill of the Cholesky factor of the
-//!   pattern of K itself; K is symmetric up to the co-rotational and frictional terms, so
-//!   S is a close preconditioner and BiCGStab needs one or two iterations. Should the
-//!   LDL^T hit a zero pivot or BiCGStab not reach the tolerance in [`ITERATIVE_MAX_ITERS`]
-//!   iterations, the LU of K is computed and used for this factorisation instead.
+//! - From [`ITERATIVE_MIN_BLOCKS`] free particles on: GMRES on K itself (module `gmres`),
+//!   right-preconditioned by faer's supernodal LDL^T of the symmetric part
+//!   S = (K + K^T) / 2 of a tangent (AMD ordering of its pattern), to the relative residual
+//!   [`ITERATIVE_TOLERANCE`]. The answer is the solution of K x = r, as with the LU, so
+//!   Newton's iteration is unchanged; only the cost differs. faer's LU bounds its fill by
+//!   the Cholesky factor of K^T K (any row pivoting fits in it), which on a
+//!   three-dimensional lattice is many times the fill of the Cholesky factor of the pattern
+//!   of K itself; K is symmetric up to the co-rotational and frictional terms, so S is a
+//!   close preconditioner.
+//!
+//!   The LDL^T is the expensive part (11,404 particles: 3 to 7 s, against 0.1 s for the
+//!   assembly of a tangent and 0.07 s per GMRES iteration), so it is kept across tangents:
+//!   `factor` installs the new K for GMRES and keeps the LDL^T of an earlier one as the
+//!   preconditioner while that staleness has cost at most [`STALE_ITERATIONS`] GMRES
+//!   iterations in total beyond the count of the first solve after the factorisation; the
+//!   next `factor` then factorises anew (the classic rent-or-buy rule: staleness never costs
+//!   more than the factorisations it saves). Should GMRES not reach the tolerance in
+//!   [`ITERATIVE_MAX_ITERS`] iterations with a stale preconditioner, the current S is
+//!   factorised and the solve retried; should the LDL^T hit a zero pivot or GMRES fail with
+//!   the current one, the LU of K is computed and used instead.
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -23,8 +32,6 @@ use std::time::Instant;
 use faer::dyn_stack::StackReq;
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
-use faer::matrix_free::bicgstab::{bicgstab, bicgstab_scratch, BicgParams};
-use faer::matrix_free::{IdentityPrecond, InitialGuessStatus, LinOp, Precond};
 use faer::sparse::linalg::cholesky::{
     factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, SymbolicCholesky,
     SymmetricOrdering,
@@ -34,9 +41,20 @@ use faer::sparse::linalg::lu::{
 };
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, MatRef, Par, Side};
+use faer::{Conj, MatMut, Par, Side};
 
+use super::gmres::Gmres;
 use super::{QuasiStaticReport, REGULARISATION};
+
+/// out = K x for K in compressed sparse columns.
+fn csc_mul(col_ptr: &[usize], row_idx: &[usize], values: &[f64], x: &[f64], out: &mut [f64]) {
+    out.fill(0.0);
+    for (col, &xc) in x.iter().enumerate() {
+        for p in col_ptr[col]..col_ptr[col + 1] {
+            out[row_idx[p]] += values[p] * xc;
+        }
+    }
+}
 
 /// Block-sparse tangent and its factorisation.
 pub struct BlockLu {
@@ -64,6 +82,15 @@ pub struct BlockLu {
     lu_valid: bool,
     /// A valid factorisation (LU, or LDL^T of the symmetric part) is kept.
     factored: bool,
+    /// `chol_values` hold the LDL^T of the symmetric part of a tangent of this pattern.
+    ldlt_valid: bool,
+    /// That tangent is the current one (`values`), not an earlier one.
+    ldlt_current: bool,
+    /// GMRES iterations of the first solve after the LDL^T was computed.
+    fresh_iterations: Option<usize>,
+    /// GMRES iterations beyond `fresh_iterations` per solve since then (the cost of the
+    /// staleness, [`STALE_ITERATIONS`]).
+    stale_iterations: usize,
     factor_scratch: Option<MemBuffer>,
     solve_scratch: Option<MemBuffer>,
     /// Lower triangle of S = (K + K^T) / 2, compressed sparse columns (iterative method).
@@ -74,13 +101,13 @@ pub struct BlockLu {
     /// LDL^T factor values of S (faer's supernodal layout).
     chol_values: Vec<f64>,
     chol_scratch: Option<MemBuffer>,
-    bicg_scratch: Option<MemBuffer>,
-    /// Solution buffer of BiCGStab.
+    /// Solution buffer of GMRES.
     x: Vec<f64>,
+    gmres: Gmres,
     stats: SolverStats,
     /// A method chosen by the caller instead of by size (tests, benchmarks).
     method_override: Option<Method>,
-    /// Relative residual at which BiCGStab stops ([`ITERATIVE_TOLERANCE`]).
+    /// Relative residual at which GMRES stops ([`ITERATIVE_TOLERANCE`]).
     tolerance: f64,
 }
 
@@ -89,7 +116,7 @@ pub struct BlockLu {
 pub enum Method {
     /// Sparse LU of K.
     Lu,
-    /// BiCGStab on K, right-preconditioned by the LDL^T of its symmetric part.
+    /// GMRES on K, right-preconditioned by the LDL^T of the symmetric part of a tangent.
     SymmetricPreconditioned,
 }
 
@@ -102,7 +129,7 @@ pub struct SolverStats {
     pub ldlt_factor_values: usize,
     /// LDL^T factorisations of S.
     pub ldlt_factorizations: u32,
-    /// Solves by BiCGStab and their iterations in total.
+    /// Solves by GMRES and their iterations in total.
     pub iterative_solves: u32,
     pub iterative_iterations: u32,
     /// Times the LU of K was computed because the iterative method failed.
@@ -127,8 +154,13 @@ pub const ITERATIVE_MIN_BLOCKS: usize = 1000;
 /// loaded machine): 1e-4 and 1e-6 give the same Newton iterations (15, 9, 8) and reaction
 /// forces to 7 digits, with solve times 30 s / 27 s / 19 s against 40 s / 33 s / 30 s.
 pub const ITERATIVE_TOLERANCE: f64 = 1e-4;
-/// BiCGStab iterations before the LU fallback.
+/// GMRES iterations before the fallbacks (module docs; the Krylov basis of 68,424
+/// unknowns then takes 44 MB).
 pub const ITERATIVE_MAX_ITERS: usize = 40;
+/// Extra GMRES iterations (module docs) that a kept LDL^T of an earlier tangent may cost
+/// before the next tangent is factorised: about the cost of one numeric factorisation in
+/// iterations (11,404 particles, loaded machine: 3 to 7 s against 0.07 s per iteration).
+pub const STALE_ITERATIONS: usize = 40;
 
 impl Default for BlockLu {
     fn default() -> Self {
@@ -149,6 +181,10 @@ impl Default for BlockLu {
             numeric: NumericLu::new(),
             lu_valid: false,
             factored: false,
+            ldlt_valid: false,
+            ldlt_current: false,
+            fresh_iterations: None,
+            stale_iterations: 0,
             factor_scratch: None,
             solve_scratch: None,
             sym_col_ptr: Vec::new(),
@@ -157,8 +193,8 @@ impl Default for BlockLu {
             chol_symbolic: None,
             chol_values: Vec::new(),
             chol_scratch: None,
-            bicg_scratch: None,
             x: Vec::new(),
+            gmres: Gmres::default(),
             stats: SolverStats::default(),
             method_override: None,
             tolerance: ITERATIVE_TOLERANCE,
@@ -171,61 +207,6 @@ impl Default for BlockLu {
 /// with faer's automatic choice and 15 ms simplicial; no measurable difference on
 /// spherical_random (720 unknowns).
 const SUPERNODAL: SupernodalThreshold = SupernodalThreshold::FORCE_SUPERNODAL;
-
-/// The LDL^T of S as a preconditioner for faer's iterative solvers: applying it solves
-/// S y = v.
-#[derive(Debug)]
-struct LdltPrecond<'a> {
-    ldlt: LdltRef<'a, usize, f64>,
-}
-
-impl LinOp<f64> for LdltPrecond<'_> {
-    fn apply_scratch(&self, rhs_ncols: usize, par: Par) -> StackReq {
-        self.ldlt
-            .symbolic()
-            .solve_in_place_scratch::<f64>(rhs_ncols, par)
-    }
-    fn nrows(&self) -> usize {
-        self.ldlt.symbolic().nrows()
-    }
-    fn ncols(&self) -> usize {
-        self.ldlt.symbolic().ncols()
-    }
-    fn apply(
-        &self,
-        mut out: MatMut<'_, f64>,
-        rhs: MatRef<'_, f64>,
-        par: Par,
-        stack: &mut MemStack,
-    ) {
-        out.copy_from(rhs);
-        self.ldlt
-            .solve_in_place_with_conj(Conj::No, out, par, stack);
-    }
-    fn conj_apply(
-        &self,
-        out: MatMut<'_, f64>,
-        rhs: MatRef<'_, f64>,
-        par: Par,
-        stack: &mut MemStack,
-    ) {
-        // Real values: the conjugate is the operator itself.
-        self.apply(out, rhs, par, stack);
-    }
-}
-
-impl Precond<f64> for LdltPrecond<'_> {
-    fn apply_in_place_scratch(&self, rhs_ncols: usize, par: Par) -> StackReq {
-        self.apply_scratch(rhs_ncols, par)
-    }
-    fn apply_in_place(&self, rhs: MatMut<'_, f64>, par: Par, stack: &mut MemStack) {
-        self.ldlt
-            .solve_in_place_with_conj(Conj::No, rhs, par, stack);
-    }
-    fn conj_apply_in_place(&self, rhs: MatMut<'_, f64>, par: Par, stack: &mut MemStack) {
-        self.apply_in_place(rhs, par, stack);
-    }
-}
 
 impl BlockLu {
     /// Sets the block pattern: the diagonal of `n_blocks` and both blocks of every pair
@@ -302,9 +283,10 @@ impl BlockLu {
             self.keys = keys;
             self.symbolic = None;
             self.chol_symbolic = None;
-            self.bicg_scratch = None;
             self.factored = false;
             self.lu_valid = false;
+            self.ldlt_valid = false;
+            self.ldlt_current = false;
         }
         self.blocks.clear();
         self.blocks.resize(self.keys.len(), [0.0; 36]);
@@ -421,15 +403,39 @@ impl BlockLu {
         self.stats.matrix_nnz = self.values.len();
         self.factored = match self.method {
             Method::Lu => self.factor_lu(report),
+            // The kept LDL^T of an earlier tangent preconditions this one while its
+            // staleness has cost fewer extra iterations than a factorisation (module docs).
+            Method::SymmetricPreconditioned
+                if self.ldlt_valid && self.stale_iterations <= STALE_ITERATIONS =>
+            {
+                self.ldlt_current = false;
+                true
+            }
             Method::SymmetricPreconditioned => {
-                self.fill_symmetric_part();
-                self.factor_ldlt(report) || {
+                self.refactor_ldlt(report) || {
                     self.stats.lu_fallbacks += 1;
                     self.factor_lu(report)
                 }
             }
         };
         self.factored
+    }
+
+    /// Whether the solves are with the tangent of the last `factor` call at the cost of its
+    /// assembly, the expensive factorisation being kept across tangents (the iterative
+    /// method): Newton then does best to assemble the tangent at every iterate.
+    pub fn prefers_current_tangent(&self) -> bool {
+        self.method == Method::SymmetricPreconditioned
+    }
+
+    /// The LDL^T of the symmetric part of the current K; false on a zero pivot.
+    fn refactor_ldlt(&mut self, report: &mut QuasiStaticReport) -> bool {
+        self.fill_symmetric_part();
+        self.ldlt_valid = self.factor_ldlt(report);
+        self.ldlt_current = self.ldlt_valid;
+        self.stale_iterations = 0;
+        self.fresh_iterations = None;
+        self.ldlt_valid
     }
 
     /// S = (K + K^T) / 2 (lower triangle, regularised as K) from the values of K.
@@ -489,6 +495,7 @@ impl BlockLu {
             return false;
         };
         let mat = SparseColMatRef::new(sym, &self.values);
+        let t0 = Instant::now();
         self.lu_valid = symbolic
             .factorize_numeric_lu(
                 &mut self.numeric,
@@ -498,6 +505,8 @@ impl BlockLu {
                 Default::default(),
             )
             .is_ok();
+        report.factorizations += 1;
+        report.factorization_time_s += t0.elapsed().as_secs_f64();
         self.lu_valid
     }
 
@@ -534,7 +543,8 @@ impl BlockLu {
         };
         let mat = SparseColMatRef::new(sym, &self.sym_values);
         self.stats.ldlt_factorizations += 1;
-        symbolic
+        let t0 = Instant::now();
+        let ok = symbolic
             .factorize_numeric_ldlt(
                 &mut self.chol_values,
                 mat,
@@ -544,63 +554,54 @@ impl BlockLu {
                 MemStack::new(scratch),
                 Default::default(),
             )
-            .is_ok()
+            .is_ok();
+        report.factorizations += 1;
+        report.factorization_time_s += t0.elapsed().as_secs_f64();
+        ok
     }
 
-    /// Solves K x = rhs by BiCGStab preconditioned with the LDL^T of S; false (rhs
-    /// unchanged) when it does not reach [`ITERATIVE_TOLERANCE`].
+    /// Solves K x = rhs by GMRES right-preconditioned with the kept LDL^T; false (rhs
+    /// unchanged) when it does not reach the tolerance in [`ITERATIVE_MAX_ITERS`].
     fn solve_iterative(&mut self, rhs: &mut [f64]) -> bool {
         let n = rhs.len();
-        let Some(cs) = &self.chol_symbolic else {
+        let (Some(cs), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
             return false;
         };
-        let precond = LdltPrecond {
-            ldlt: LdltRef::new(cs, &self.chol_values),
-        };
-        let kmat = SparseColMatRef::new(
-            SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx),
-            &self.values,
-        );
-        let left = IdentityPrecond { dim: n };
-        let scratch = self.bicg_scratch.get_or_insert_with(|| {
-            MemBuffer::new(bicgstab_scratch(left, &precond, kmat, 1, Par::Seq))
-        });
-        self.x.clear();
+        let ldlt = LdltRef::new(cs, &self.chol_values);
+        let (col_ptr, row_idx, values) = (&self.col_ptr, &self.row_idx, &self.values);
         self.x.resize(n, 0.0);
-        let params = BicgParams {
-            // `MaybeNonZero` with x = 0: faer 0.24.4's `Zero` leaves its residual vector
-            // uninitialised (it sets r = b - A x only for `MaybeNonZero`).
-            initial_guess: InitialGuessStatus::MaybeNonZero,
-            abs_tolerance: 0.0,
-            rel_tolerance: self.tolerance,
-            max_iters: ITERATIVE_MAX_ITERS,
-            ..Default::default()
-        };
-        let result = bicgstab(
-            MatMut::from_column_major_slice_mut(&mut self.x, n, 1),
-            left,
-            &precond,
-            kmat,
-            MatRef::from_column_major_slice(rhs, n, 1),
-            params,
-            |_| {},
-            Par::Seq,
-            MemStack::new(scratch),
+        let result = self.gmres.solve(
+            |x, out| csc_mul(col_ptr, row_idx, values, x, out),
+            |v| {
+                ldlt.solve_in_place_with_conj(
+                    Conj::No,
+                    MatMut::from_column_major_slice_mut(v, n, 1),
+                    Par::Seq,
+                    MemStack::new(scratch),
+                )
+            },
+            rhs,
+            &mut self.x,
+            self.tolerance,
+            ITERATIVE_MAX_ITERS,
         );
         self.stats.iterative_solves += 1;
         match result {
-            Ok(info) => {
-                self.stats.iterative_iterations += info.iter_count as u32;
+            Some(iters) => {
+                self.stats.iterative_iterations += iters as u32;
+                let fresh = *self.fresh_iterations.get_or_insert(iters);
+                self.stale_iterations += iters.saturating_sub(fresh);
                 rhs.copy_from_slice(&self.x);
                 true
             }
-            Err(_) => false,
+            None => false,
         }
     }
 
     /// Solves K x = rhs in place with the kept factorisation (module docs: the LU of K, or
-    /// BiCGStab preconditioned by the LDL^T of S with the LU as fallback).
-    pub fn solve(&mut self, rhs: &mut [f64]) {
+    /// GMRES preconditioned by the kept LDL^T, refactorised at the current K and then
+    /// the LU of K as fallbacks); factorisations done here count in `report`.
+    pub fn solve(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) {
         if !self.factored {
             return;
         }
@@ -608,8 +609,11 @@ impl BlockLu {
             if self.solve_iterative(rhs) {
                 return;
             }
+            if !self.ldlt_current && self.refactor_ldlt(report) && self.solve_iterative(rhs) {
+                return;
+            }
             self.stats.lu_fallbacks += 1;
-            if !self.factor_lu(&mut QuasiStaticReport::default()) {
+            if !self.factor_lu(report) {
                 self.factored = false;
                 return;
             }
@@ -707,11 +711,7 @@ mod tests {
     /// ||K x - r|| / ||r|| with the regularised K of the last factorisation.
     fn relative_residual(lu: &BlockLu, x: &[f64], r: &[f64]) -> f64 {
         let mut kx = vec![0.0; r.len()];
-        for col in 0..r.len() {
-            for p in lu.col_ptr[col]..lu.col_ptr[col + 1] {
-                kx[lu.row_idx[p]] += lu.values[p] * x[col];
-            }
-        }
+        csc_mul(&lu.col_ptr, &lu.row_idx, &lu.values, x, &mut kx);
         let num: f64 = kx.iter().zip(r).map(|(a, b)| (a - b).powi(2)).sum();
         let den: f64 = r.iter().map(|b| b * b).sum();
         (num / den).sqrt()
@@ -756,8 +756,8 @@ mod tests {
         let asym = asymmetry(&it);
         println!("cube: ||K - K^T|| / ||K|| = {asym:.2e}");
         let (mut x_lu, mut x_it) = (r.clone(), r.clone());
-        lu.solve(&mut x_lu);
-        it.solve(&mut x_it);
+        lu.solve(&mut x_lu, &mut report);
+        it.solve(&mut x_it, &mut report);
         let s = it.stats();
         assert_eq!(s.lu_fallbacks, 0, "{s:?}");
         assert_eq!(s.iterative_solves, 1);
@@ -776,6 +776,53 @@ mod tests {
         println!("residual LU {res_lu:.2e}, iterative {res_it:.2e} ({} iterations); solutions differ by {diff:.2e}", s.iterative_iterations);
         assert!(res_lu < 1e-9 && res_it < 1e-9);
         assert!(diff < 1e-7);
+    }
+
+    /// A kept LDL^T preconditions a later tangent: `factor` with the cube's tangent at
+    /// 30 um installs it without a new factorisation (the LDL^T of the 20 um tangent is
+    /// kept: `report.factorizations` stays at 1), and `solve` then solves the 30 um system
+    /// itself, K_30 x = r_30, to the iterative tolerance set (1e-10), and agrees with the
+    /// LU solution of that system to 1e-7 (the 1e-8 regularisation's condition number, as
+    /// above). Catches a solve against the stale K (its residual with K_30 would be of the
+    /// order of the tangent's change, ~1e-1), a refactorisation at every `factor` (the
+    /// count) and a preconditioner taken for the operator.
+    #[test]
+    fn stale_preconditioner_solves_the_current_tangent() {
+        let kind = StructureKind::CubicTetrahedral;
+        let method = Method::SymmetricPreconditioned;
+        let (mut it, _) = assembled(kind.clone(), 20e-6, 1e-6, method);
+        let (later, r) = assembled(kind.clone(), 30e-6, 1e-6, method);
+        let (mut lu, r_lu) = assembled(kind, 30e-6, 1e-6, Method::Lu);
+        assert_eq!(r, r_lu);
+        it.tolerance = 1e-10;
+        let mut report = QuasiStaticReport::default();
+        assert!(it.factor(&mut report));
+        assert_eq!(report.factorizations, 1);
+        assert_eq!(it.keys, later.keys, "same block pattern at 20 and 30 um");
+        it.blocks.clone_from(&later.blocks);
+        it.pinned.clone_from(&later.pinned);
+        assert!(it.factor(&mut report));
+        assert_eq!(report.factorizations, 1, "the LDL^T is kept");
+        assert!(lu.factor(&mut report));
+        let (mut x_it, mut x_lu) = (r.clone(), r.clone());
+        it.solve(&mut x_it, &mut report);
+        lu.solve(&mut x_lu, &mut report);
+        assert_eq!(it.stats().lu_fallbacks, 0);
+        // With the LU instance's K_30 (same pattern and regularisation), not `it`'s own.
+        let res = relative_residual(&lu, &x_it, &r);
+        let diff = x_lu
+            .iter()
+            .zip(&x_it)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum::<f64>()
+            .sqrt()
+            / x_lu.iter().map(|a| a * a).sum::<f64>().sqrt();
+        println!(
+            "stale preconditioner: {} GMRES iterations, residual {res:.2e}, differs from the LU solution by {diff:.2e}",
+            it.stats().iterative_iterations
+        );
+        assert!(res < 1e-10, "{res:.2e}");
+        assert!(diff < 1e-7, "{diff:.2e}");
     }
 
     /// Survey of the two methods on diamond blocks (`QL_CELLS`, default 5 and 7 cells per
@@ -814,11 +861,11 @@ mod tests {
                 let t_numeric = t0.elapsed().as_secs_f64();
                 let mut x = r.clone();
                 let t0 = Instant::now();
-                lu.solve(&mut x);
+                lu.solve(&mut x, &mut report);
                 let t_solve = t0.elapsed().as_secs_f64();
                 let s = lu.stats();
                 println!(
-                    "cells {n} ({} free particles, {} unknowns) {method:?}: nnz(K) {}, asymmetry {:.2e}, assembly {t_asm:.2} s, symbolic {:.2} s, first factorisation {t_first:.2} s, numeric {t_numeric:.2} s, LDL^T values {}, solve {t_solve:.3} s ({} BiCGStab iterations, {} LU fallbacks), residual {:.1e}",
+                    "cells {n} ({} free particles, {} unknowns) {method:?}: nnz(K) {}, asymmetry {:.2e}, assembly {t_asm:.2} s, symbolic {:.2} s, first factorisation {t_first:.2} s, numeric {t_numeric:.2} s, LDL^T values {}, solve {t_solve:.3} s ({} GMRES iterations, {} LU fallbacks), residual {:.1e}",
                     lu.n_blocks,
                     6 * lu.n_blocks,
                     s.matrix_nnz,
