@@ -9,17 +9,11 @@
 use agglomerate_fmu::model::contact::{
     damping_ratio, effective_shear, effective_youngs, harmonic, ContactPair,
 };
-use agglomerate_fmu::model::{Constraint, Params, PlatenPath, World};
-use agglomerate_fmu::structure::Structure;
+mod spheres;
+
+use agglomerate_fmu::model::{Constraint, Params, PlatenPath};
 use nalgebra::Vector3;
-
-const R: f64 = 2.0e-3;
-const E_P: f64 = 1.1e9;
-const NU_P: f64 = 0.3;
-
-fn rel(got: f64, expect: f64) -> f64 {
-    (got - expect).abs() / expect.abs()
-}
+use spheres::{e_star_pp, hertz_overlap, rel, unbonded_world, E_P, R};
 
 /// Effective moduli of two unlike bodies, so that each term of each formula counts.
 /// 1/E* = (1 - 0.2^2)/1e9 + (1 - 0.5^2)/2e9 = 0.96e-9 + 0.375e-9 = 1.335e-9 -> E* = 7.4906367e8 Pa.
@@ -70,21 +64,16 @@ fn particle_particle_mindlin_spring_before_sliding() {
     };
     let mu = 0.3; // SPEC particle-particle static friction
     let f_n = 0.1;
-    let e_star = E_P / (2.0 * (1.0 - NU_P * NU_P));
     let g_star = E_P / 2.6 / 3.4;
     let r_star = 0.5 * R;
-    let d = (3.0 * f_n / (4.0 * e_star * r_star.sqrt())).powf(2.0 / 3.0);
+    let d = hertz_overlap(f_n, e_star_pp(), r_star);
     let s_t = 8.0 * g_star * (r_star * d).sqrt();
     for ratio in [0.3, 0.9] {
         let f_x = ratio * mu * f_n;
-        let s = Structure {
-            name: "two spheres".into(),
-            centres_m: vec![Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0 * R + 1e-6)],
-            radii_m: vec![R; 2],
-            bonds: Some(vec![]),
-            default_contact_radius_m: 1e-3,
-        };
-        let mut w = World::new(&params, &s).unwrap();
+        let mut w = unbonded_world(
+            &params,
+            &[Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0 * R + 1e-6)],
+        );
         w.set_platens_enabled(false);
         w.set_constraint(0, Constraint::BottomPlaten);
         // Start at the Hertz overlap (a structure file may not overlap).

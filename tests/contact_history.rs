@@ -8,27 +8,11 @@
 //! a = sqrt(R* d); particle-particle G* = G_p / (2 (2 - nu_p)), R* = r / 2;
 //! particle-platen 1/G* = (2 - nu_p)/G_p + (2 - nu)/G_platen, R* = r.
 
+mod spheres;
+
 use agglomerate_fmu::model::{Constraint, Params, PlatenPath, World};
-use agglomerate_fmu::structure::Structure;
 use nalgebra::Vector3;
-
-const R: f64 = 2.0e-3;
-const G_P: f64 = 1.1e9 / 2.6;
-const NU_P: f64 = 0.3;
-
-fn unbonded(centres: Vec<Vector3<f64>>) -> World {
-    let n = centres.len();
-    let s = Structure {
-        name: "spheres".into(),
-        centres_m: centres,
-        radii_m: vec![R; n],
-        bonds: Some(vec![]),
-        default_contact_radius_m: 1e-3,
-    };
-    let mut w = World::new(&Params::default(), &s).unwrap();
-    w.take_warnings();
-    w
-}
+use spheres::{g_star_platen, unbonded_world, G_P, NU_P, R};
 
 /// Holds particle `k` and slides it sideways at `v` (m/s) for `t` (s): history v t.
 fn slide(w: &mut World, k: usize, v: f64, t: f64) {
@@ -48,10 +32,10 @@ fn slide(w: &mut World, k: usize, v: f64, t: f64) {
 #[test]
 fn particle_particle_history_restarts_with_each_contact() {
     let d = 1e-6;
-    let mut w = unbonded(vec![
-        Vector3::zeros(),
-        Vector3::new(0.0, 0.0, 2.0 * R + 1e-6),
-    ]);
+    let mut w = unbonded_world(
+        &Params::default(),
+        &[Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0 * R + 1e-6)],
+    );
     w.set_platens_enabled(false);
     w.set_constraint(0, Constraint::Fixed);
     w.set_constraint(1, Constraint::Fixed);
@@ -90,16 +74,19 @@ fn particle_platen_history_restarts_with_each_contact() {
 /// up into the top platen, -1: down into the bottom one).
 fn platen_history(k: usize, z_touch: f64, into: f64) {
     let d = 1e-6;
-    let mut w = unbonded(vec![
-        Vector3::new(0.0, 0.0, R),
-        Vector3::new(-20.0 * R, 0.0, 20.0 * R),
-    ]);
+    let mut w = unbonded_world(
+        &Params::default(),
+        &[
+            Vector3::new(0.0, 0.0, R),
+            Vector3::new(-20.0 * R, 0.0, 20.0 * R),
+        ],
+    );
     assert_eq!(w.platens().bottom_z_m, 0.0);
     w.set_constraint(k, Constraint::Fixed);
     w.particles_mut().position_m[k].z = z_touch + into * d;
     let (v, t) = (1e-3, 1e-4);
     slide(&mut w, k, v, t);
-    let g_star = 1.0 / ((2.0 - NU_P) / G_P + (2.0 - 0.3) / 70e9);
+    let g_star = g_star_platen();
     let s_t = 8.0 * g_star * (R * d).sqrt();
     let f_x = w.particles().force_n[k].x;
     assert!(

@@ -1,78 +1,16 @@
 //! World-level contact checks (SPEC.md section 3): full dynamic simulations of unbonded
 //! spheres, with every expected value from a closed form written here and the material
 //! constants typed from SPEC.md section 1 (never from the code's own helpers).
-//!
-//! Reference values used throughout (r = 2 mm, rho = 1200 kg/m^3, E_p = 1.1 GPa, nu_p = 0.3,
-//! platen G = 70 GPa, nu = 0.3, E = 182 GPa):
-//! - m = rho 4/3 pi r^3 = 4.0212e-5 kg, I = 2/5 m r^2
-//! - particle-particle E* = E_p / (2 (1 - nu_p^2)) = 6.0440e8 Pa, R* = r / 2
-//! - particle-platen 1/E* = (1 - 0.09)/1.1e9 + (1 - 0.09)/182e9, R* = r
-//! - G_p = E_p / (2 (1 + nu_p)) = E_p / 2.6 = 4.2308e8 Pa,
-//!   particle-platen 1/G* = (2 - 0.3)/G_p + (2 - 0.3)/70e9
+//! The reference values (m, I, E*, G*) are in `spheres/mod.rs`.
+
+mod spheres;
 
 use agglomerate_fmu::model::{Params, PlatenPath, World};
-use agglomerate_fmu::structure::Structure;
 use nalgebra::Vector3;
-use std::f64::consts::PI;
-
-const R: f64 = 2.0e-3;
-const RHO: f64 = 1200.0;
-const E_P: f64 = 1.1e9;
-const NU_P: f64 = 0.3;
-const E_PLATEN: f64 = 182e9;
-const G_PLATEN: f64 = 70e9;
-const NU_PLATEN: f64 = 0.3;
-
-fn mass() -> f64 {
-    RHO * 4.0 / 3.0 * PI * R.powi(3)
-}
-
-/// Particle-particle effective modulus (Pa), two equal materials.
-fn e_star_pp() -> f64 {
-    E_P / (2.0 * (1.0 - NU_P * NU_P))
-}
-
-/// Particle-platen effective modulus (Pa).
-fn e_star_platen() -> f64 {
-    1.0 / ((1.0 - NU_P * NU_P) / E_P + (1.0 - NU_PLATEN * NU_PLATEN) / E_PLATEN)
-}
-
-/// Particle-platen effective shear modulus (Pa), G_p = E_p / 2.6 typed from nu_p = 0.3.
-fn g_star_platen() -> f64 {
-    1.0 / ((2.0 - NU_P) / (E_P / 2.6) + (2.0 - NU_PLATEN) / G_PLATEN)
-}
-
-/// Hertz overlap (m) carrying normal force `f_n` (N): the inverse of F = 4/3 E* sqrt(R*) d^1.5.
-fn hertz_overlap(f_n: f64, e_star: f64, r_star: f64) -> f64 {
-    (3.0 * f_n / (4.0 * e_star * r_star.sqrt())).powf(2.0 / 3.0)
-}
-
-/// Hertz force (N) at overlap `d` (m).
-fn hertz_force(d: f64, e_star: f64, r_star: f64) -> f64 {
-    4.0 / 3.0 * e_star * r_star.sqrt() * d.powf(1.5)
-}
-
-fn rel(got: f64, expect: f64) -> f64 {
-    (got - expect).abs() / expect.abs()
-}
-
-/// Unbonded spheres of radius R at `centres` (an explicit empty bond list).
-fn world(params: &Params, centres: &[Vector3<f64>]) -> World {
-    let s = Structure {
-        name: "spheres".into(),
-        centres_m: centres.to_vec(),
-        radii_m: vec![R; centres.len()],
-        bonds: Some(vec![]),
-        default_contact_radius_m: 1e-3,
-    };
-    let mut w = World::new(params, &s).unwrap();
-    let warnings = w.take_warnings();
-    assert!(
-        warnings.len() == 1 && warnings[0].contains("no bonds"),
-        "{warnings:?}"
-    );
-    w
-}
+use spheres::{
+    e_star_platen, e_star_pp, g_star_platen, hertz_force, hertz_overlap, mass, rel, unbonded_world,
+    R,
+};
 
 const HOLD: PlatenPath = PlatenPath::LinearTo {
     displacement_m: 0.0,
@@ -82,7 +20,7 @@ const HOLD: PlatenPath = PlatenPath::LinearTo {
 /// (contact duration (s), restitution = separation speed / approach speed).
 fn collide(params: &Params, v: f64, dt: f64) -> (f64, f64) {
     let gap = 1e-6;
-    let mut w = world(
+    let mut w = unbonded_world(
         params,
         &[Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0 * R + gap)],
     );
@@ -162,7 +100,7 @@ fn restitution_of_a_head_on_impact() {
 /// One free sphere resting on the bottom platen under a normal load `f_n` (external force),
 /// in equilibrium at the Hertz overlap; the top platen is left where it first touched.
 fn sphere_on_platen(params: &Params, f_n: f64) -> World {
-    let mut w = world(params, &[Vector3::zeros()]);
+    let mut w = unbonded_world(params, &[Vector3::zeros()]);
     let d = hertz_overlap(f_n, e_star_platen(), R);
     let p = w.particles_mut();
     p.position_m[0].z -= d;
@@ -279,7 +217,7 @@ fn frictional_torque_of_a_spinning_sphere() {
     // On a second sphere: i below, j above along +z, both held together by external forces
     // at the Hertz overlap; i spins about +y, its contact point at +r e_z moves along +x.
     let d = hertz_overlap(f_n, e_star_pp(), 0.5 * R);
-    let mut w = world(
+    let mut w = unbonded_world(
         &params,
         &[Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0 * R + 1e-6)],
     );
@@ -316,7 +254,7 @@ fn stacked_spheres_are_three_hertz_contacts_in_series() {
         global_damping_per_s: 2e4,
         ..Params::default()
     };
-    let mut w = world(
+    let mut w = unbonded_world(
         &params,
         &[Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0 * R)],
     );

@@ -8,9 +8,11 @@
 //! (the harmonic mean of two finite masses) and 0.787 with m* = m / 8 (the mass of a held
 //! sphere of half the radius taken for the free one's).
 
+mod spheres;
+
 use agglomerate_fmu::model::{Constraint, Params, PlatenPath, World};
-use agglomerate_fmu::structure::Structure;
 use nalgebra::Vector3;
+use spheres::spheres_world;
 
 const HOLD: PlatenPath = PlatenPath::LinearTo {
     displacement_m: 0.0,
@@ -23,15 +25,11 @@ fn bounce(e: f64, r0: f64, r1: f64, v: f64) -> f64 {
         particle_restitution: e,
         ..Params::default()
     };
-    let s = Structure {
-        name: "spheres".into(),
-        centres_m: vec![Vector3::zeros(), Vector3::new(0.0, 0.0, r0 + r1 + 1e-6)],
-        radii_m: vec![r0, r1],
-        bonds: Some(vec![]),
-        default_contact_radius_m: 1e-3,
-    };
-    let mut w = World::new(&params, &s).unwrap();
-    w.take_warnings();
+    let mut w = spheres_world(
+        &params,
+        &[Vector3::zeros(), Vector3::new(0.0, 0.0, r0 + r1 + 1e-6)],
+        &[r0, r1],
+    );
     w.set_platens_enabled(false);
     w.set_constraint(0, Constraint::Fixed);
     w.particles_mut().velocity_m_s[1] = Vector3::new(0.0, 0.0, -v);

@@ -5,39 +5,30 @@
 //! here with the material constants typed from SPEC.md section 1: r = 2 mm,
 //! E_p = 1.1 GPa, nu_p = 0.3, platen E = 182 GPa, nu = 0.3, friction 0.3.
 
+mod spheres;
+
 use agglomerate_fmu::model::{Params, PlatenPath, World};
-use agglomerate_fmu::structure::Structure;
 use nalgebra::Vector3;
+use spheres::{e_star_platen, unbonded_world, R};
 
-const R: f64 = 2.0e-3;
-
-/// Particle-platen effective modulus (Pa): 1/E* = (1 - 0.09)/1.1e9 + (1 - 0.09)/182e9.
-fn e_star_platen() -> f64 {
-    1.0 / ((1.0 - 0.09) / 1.1e9 + (1.0 - 0.09) / 182e9)
-}
-
-/// Hertz force (N) of a particle-platen overlap `d` (m): 4/3 E* sqrt(R*) d^1.5, R* = r.
+/// Hertz force (N) of a particle-platen overlap `d` (m): R* = r.
 fn hertz_force(d: f64) -> f64 {
-    4.0 / 3.0 * e_star_platen() * R.sqrt() * d.powf(1.5)
+    spheres::hertz_force(d, e_star_platen(), R)
 }
 
 /// Hertz overlap (m) of a particle-platen contact carrying `f_n` (N).
 fn hertz_overlap(f_n: f64) -> f64 {
-    (3.0 * f_n / (4.0 * e_star_platen() * R.sqrt())).powf(2.0 / 3.0)
+    spheres::hertz_overlap(f_n, e_star_platen(), R)
 }
 
 /// Sphere 0 at the origin, pressed up into the top platen by the external force `f_n` at its
 /// Hertz overlap; sphere 1 far below and to the side (it only sets the bottom platen's
 /// height, 10 r below sphere 0, and never touches anything).
 fn sphere_under_top_platen(params: &Params, f_n: f64) -> World {
-    let s = Structure {
-        name: "sphere under the top platen".into(),
-        centres_m: vec![Vector3::zeros(), Vector3::new(10.0 * R, 0.0, -10.0 * R)],
-        radii_m: vec![R; 2],
-        bonds: Some(vec![]),
-        default_contact_radius_m: 1e-3,
-    };
-    let mut w = World::new(params, &s).unwrap();
+    let mut w = unbonded_world(
+        params,
+        &[Vector3::zeros(), Vector3::new(10.0 * R, 0.0, -10.0 * R)],
+    );
     let top = w.platens().top_z_m();
     assert!((top - R).abs() < 1e-15, "top platen at {top} m, expected r");
     let p = w.particles_mut();

@@ -3,28 +3,22 @@
 //! 0.1 r; beyond, the world warns once per run). One sphere pressed 0.3 mm (0.15 r, r = 2 mm)
 //! into one platen, out of reach of the other.
 
-use agglomerate_fmu::model::{Params, World};
-use agglomerate_fmu::structure::Structure;
-use nalgebra::Vector3;
+mod spheres;
 
-const R: f64 = 2.0e-3;
+use agglomerate_fmu::model::{Params, World};
+use nalgebra::Vector3;
+use spheres::{unbonded_world, R};
 
 /// Sphere 0 on the bottom platen (z = r), sphere 1 far above, touching the top platen
 /// (top platen at 21 r).
 fn two_spheres() -> World {
-    let s = Structure {
-        name: "spheres".into(),
-        centres_m: vec![
+    unbonded_world(
+        &Params::default(),
+        &[
             Vector3::new(0.0, 0.0, R),
             Vector3::new(-20.0 * R, 0.0, 20.0 * R),
         ],
-        radii_m: vec![R; 2],
-        bonds: Some(vec![]),
-        default_contact_radius_m: 1e-3,
-    };
-    let mut w = World::new(&Params::default(), &s).unwrap();
-    w.take_warnings();
-    w
+    )
 }
 
 fn warning(w: &mut World) -> String {

@@ -12,48 +12,22 @@
 //! relative (round-off only); a rolling torque added with the wrong sign, to the wrong body
 //! or not at all is off by 100 % or more.
 
-use agglomerate_fmu::model::{Params, World};
-use agglomerate_fmu::structure::Structure;
-use nalgebra::Vector3;
+mod spheres;
 
-const R: f64 = 2.0e-3;
+use agglomerate_fmu::model::{Params, World};
+use nalgebra::Vector3;
+use spheres::{e_star_platen, e_star_pp, hertz_force, hertz_overlap, unbonded_world, R};
+
 const MU_R: f64 = 0.05;
 const OMEGA: f64 = 10.0;
 
-/// Effective moduli (Pa): particle-platen 1/E* = 0.91/1.1e9 + 0.91/182e9; particle-particle
-/// E* = E_p / (2 (1 - nu_p^2)).
-fn e_star_platen() -> f64 {
-    1.0 / ((1.0 - 0.09) / 1.1e9 + (1.0 - 0.09) / 182e9)
-}
-fn e_star_pp() -> f64 {
-    1.1e9 / (2.0 * (1.0 - 0.09))
-}
-
-/// Hertz overlap (m) carrying `f_n` (N), and the force of an overlap.
-fn hertz_overlap(f_n: f64, e_star: f64, r_star: f64) -> f64 {
-    (3.0 * f_n / (4.0 * e_star * r_star.sqrt())).powf(2.0 / 3.0)
-}
-fn hertz_force(d: f64, e_star: f64, r_star: f64) -> f64 {
-    4.0 / 3.0 * e_star * r_star.sqrt() * d.powf(1.5)
-}
-
-fn params() -> Params {
-    Params {
+/// Unbonded spheres of radius R at `centres`, rolling friction MU_R.
+fn world(centres: &[Vector3<f64>]) -> World {
+    let params = Params {
         rolling_friction: MU_R,
         ..Params::default()
-    }
-}
-
-fn world(centres: Vec<Vector3<f64>>) -> World {
-    let n = centres.len();
-    let s = Structure {
-        name: "rolling".into(),
-        centres_m: centres,
-        radii_m: vec![R; n],
-        bonds: Some(vec![]),
-        default_contact_radius_m: 1e-3,
     };
-    World::new(&params(), &s).unwrap()
+    unbonded_world(&params, centres)
 }
 
 fn assert_torque(got: Vector3<f64>, expect: Vector3<f64>, what: &str) {
@@ -69,10 +43,7 @@ fn assert_torque(got: Vector3<f64>, expect: Vector3<f64>, what: &str) {
 fn rolling_on_the_bottom_platen() {
     let f_n = 0.05;
     // Sphere 0 sets the top platen high above (10 r), sphere 1 rolls on the bottom platen.
-    let mut w = world(vec![
-        Vector3::new(10.0 * R, 0.0, 10.0 * R),
-        Vector3::zeros(),
-    ]);
+    let mut w = world(&[Vector3::new(10.0 * R, 0.0, 10.0 * R), Vector3::zeros()]);
     let d = hertz_overlap(f_n, e_star_platen(), R);
     let p = w.particles_mut();
     p.position_m[1].z -= d;
@@ -98,10 +69,7 @@ fn rolling_on_the_bottom_platen() {
 fn rolling_under_the_top_platen() {
     let f_n = 0.05;
     // Sphere 0 sets the bottom platen far below (10 r), sphere 1 rolls under the top platen.
-    let mut w = world(vec![
-        Vector3::new(10.0 * R, 0.0, -10.0 * R),
-        Vector3::zeros(),
-    ]);
+    let mut w = world(&[Vector3::new(10.0 * R, 0.0, -10.0 * R), Vector3::zeros()]);
     let d = hertz_overlap(f_n, e_star_platen(), R);
     let p = w.particles_mut();
     p.position_m[1].z += d;
@@ -122,10 +90,7 @@ fn rolling_under_the_top_platen() {
 #[test]
 fn rolling_over_a_second_sphere() {
     let f_n = 0.05;
-    let mut w = world(vec![
-        Vector3::zeros(),
-        Vector3::new(0.0, 0.0, 2.0 * R + 1e-6),
-    ]);
+    let mut w = world(&[Vector3::zeros(), Vector3::new(0.0, 0.0, 2.0 * R + 1e-6)]);
     w.set_platens_enabled(false);
     let d = hertz_overlap(f_n, e_star_pp(), 0.5 * R);
     let p = w.particles_mut();

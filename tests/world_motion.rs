@@ -6,33 +6,15 @@
 //! Reference values (r = 2 mm, rho = 1200 kg/m^3, typed from SPEC.md section 1):
 //! m = rho 4/3 pi r^3 = 4.0212e-5 kg, I = 2/5 m r^2 = 6.4340e-11 kg m^2.
 
+mod spheres;
+
 use agglomerate_fmu::model::{Constraint, Params, PlatenPath, World};
-use agglomerate_fmu::structure::Structure;
 use nalgebra::{UnitQuaternion, Vector3};
-use std::f64::consts::PI;
-
-const R: f64 = 2.0e-3;
-const RHO: f64 = 1200.0;
-
-fn mass() -> f64 {
-    RHO * 4.0 / 3.0 * PI * R.powi(3)
-}
-
-fn inertia() -> f64 {
-    0.4 * mass() * R * R
-}
+use spheres::{inertia, mass, unbonded_world};
 
 /// One unbonded sphere at the origin, platens off (no contact of any kind).
 fn lone_sphere(params: &Params) -> World {
-    let s = Structure {
-        name: "sphere".into(),
-        centres_m: vec![Vector3::zeros()],
-        radii_m: vec![R],
-        bonds: Some(vec![]),
-        default_contact_radius_m: 1e-3,
-    };
-    let mut w = World::new(params, &s).unwrap();
-    w.take_warnings();
+    let mut w = unbonded_world(params, &[Vector3::zeros()]);
     w.set_platens_enabled(false);
     w
 }

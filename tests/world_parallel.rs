@@ -4,47 +4,21 @@
 //! external force for each particle so that a pair, a particle or a chunk taken at the
 //! wrong index is seen. Static contacts (zero velocities): only the Hertz normal force
 //! F = 4/3 E* sqrt(R*) d^1.5 acts (SPEC.md section 3).
-//!
-//! Reference values (SPEC.md section 1): r = 2 mm, rho = 1200 kg/m^3, E_p = 1.1 GPa,
-//! nu_p = 0.3, platen E = 182 GPa (G = 70 GPa, nu = 0.3); particle-particle
-//! E* = E_p / (2 (1 - nu_p^2)), R* = r / 2; particle-platen
-//! 1/E* = (1 - nu_p^2)/E_p + (1 - nu^2)/E_platen, R* = r.
+//! The reference values (m, E*) are in `spheres/mod.rs`.
+
+mod spheres;
 
 use agglomerate_fmu::model::{Params, World};
-use agglomerate_fmu::structure::Structure;
 use nalgebra::Vector3;
-use std::f64::consts::PI;
+use spheres::{e_star_platen, e_star_pp, hertz_force, mass, unbonded_world, R};
 
-const R: f64 = 2.0e-3;
-const RHO: f64 = 1200.0;
-const E_P: f64 = 1.1e9;
-const NU_P: f64 = 0.3;
-const E_PLATEN: f64 = 182e9;
-
-fn mass() -> f64 {
-    RHO * 4.0 / 3.0 * PI * R.powi(3)
-}
-
-fn hertz_force(d: f64, e_star: f64, r_star: f64) -> f64 {
-    4.0 / 3.0 * e_star * r_star.sqrt() * d.powf(1.5)
-}
-
-fn unbonded(centres: Vec<Vector3<f64>>) -> World {
-    let n = centres.len();
-    let s = Structure {
-        name: "spheres".into(),
-        centres_m: centres,
-        radii_m: vec![R; n],
-        bonds: Some(vec![]),
-        default_contact_radius_m: 1e-3,
-    };
+/// Unbonded spheres of radius R at `centres`, gravity on.
+fn unbonded(centres: &[Vector3<f64>]) -> World {
     let params = Params {
         gravity_m_s2: G,
         ..Params::default()
     };
-    let mut w = World::new(&params, &s).unwrap();
-    w.take_warnings();
-    w
+    unbonded_world(&params, centres)
 }
 
 /// Gravitational acceleration (m/s^2), on in both tests.
@@ -73,7 +47,7 @@ fn many_doublets_each_feel_their_own_hertz_force() {
         centres.push(Vector3::new(x, y, 2.0 * R + 1e-6));
     }
     // Built apart (a structure may not overlap), then pressed together.
-    let mut w = unbonded(centres);
+    let mut w = unbonded(&centres);
     for k in 0..n {
         w.particles_mut().position_m[2 * k + 1].z = 2.0 * R - overlap(k);
     }
@@ -83,7 +57,7 @@ fn many_doublets_each_feel_their_own_hertz_force() {
         w.particles_mut().external_force_n[i] = Vector3::new(f_ext(i), 0.0, 0.0);
     }
     w.evaluate_forces();
-    let e_star = E_P / (2.0 * (1.0 - NU_P * NU_P));
+    let e_star = e_star_pp();
     let weight = mass() * G;
     let p = w.particles();
     for k in 0..n {
@@ -113,13 +87,13 @@ fn many_spheres_on_the_bottom_platen_each_feel_their_own_hertz_force() {
         .collect();
     // Far above and aside: the top platen (touching it) is 20 r above the layer.
     centres.push(Vector3::new(-20.0 * R, -20.0 * R, 20.0 * R));
-    let mut w = unbonded(centres);
+    let mut w = unbonded(&centres);
     assert_eq!(w.platens().bottom_z_m, 0.0);
     for i in 0..n {
         w.particles_mut().position_m[i].z = R - overlap(i);
     }
     w.evaluate_forces();
-    let e_star = 1.0 / ((1.0 - NU_P * NU_P) / E_P + (1.0 - 0.09) / E_PLATEN);
+    let e_star = e_star_platen();
     let weight = mass() * G;
     let p = w.particles();
     let mut total = 0.0;
