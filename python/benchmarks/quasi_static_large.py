@@ -38,6 +38,12 @@ def timed_steps(inst, steps):
     return out
 
 
+def chunks(xs, parts):
+    """`xs` cut into at most `parts` consecutive runs of equal length (the last shorter)."""
+    size = max(1, -(-len(xs) // parts))
+    return [xs[i:i + size] for i in range(0, len(xs), size)]
+
+
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--cells", type=int, default=11)
@@ -61,7 +67,10 @@ def main():
         t_qs = timed_steps(qs, a.qs_steps)
         qs.close()
         summary = next((m for m in qs.messages if SUMMARY.search(m)), None)
-        print(f"quasi_static: {', '.join(f'{t:.1f}' for t in t_qs)} s per step")
+        print(f"quasi_static: {sum(t_qs):.1f} s for {len(t_qs)} steps; first steps "
+              f"{', '.join(f'{t:.1f}' for t in t_qs[:5])} s; per step over each tenth of the "
+              f"steps: {', '.join(f'{sum(c) / len(c):.2f}' for c in chunks(t_qs, 10))} s; "
+              f"slowest {max(t_qs):.1f} s")
         if summary:
             print(summary)
             steps, newton, facts, per_fact = SUMMARY.search(summary).groups()

@@ -124,6 +124,7 @@
 mod dual;
 mod gmres;
 mod linearize;
+mod ordering;
 mod secant;
 mod sparse;
 
@@ -780,6 +781,8 @@ impl World {
                 pairs.extend(coupled(i as usize, j as usize));
             }
             lu.set_pattern(n_free, &pairs);
+            let x = &self.particles.position_m;
+            lu.set_positions(layout.free.iter().map(|&i| x[i].into()));
         }
         let theta = |k: usize| Vector3::new(du[6 * k + 3], du[6 * k + 4], du[6 * k + 5]);
         let g = self.params.gravity_m_s2;

@@ -7,7 +7,8 @@
 //!   ordering, partial pivoting, supernodal).
 //! - From [`ITERATIVE_MIN_BLOCKS`] free particles on: GMRES on K itself (module `gmres`),
 //!   right-preconditioned by faer's supernodal LDL^T of the symmetric part
-//!   S = (K + K^T) / 2 of a tangent (AMD ordering of its pattern), to the relative residual
+//!   S = (K + K^T) / 2 of a tangent ([`ORDERING`]: nested dissection of the block graph by
+//!   the particles' coordinates, module `ordering`; AMD without them), to the relative residual
 //!   [`ITERATIVE_TOLERANCE`]. The answer is the solution of K x = r, as with the LU, so
 //!   Newton's iteration is unchanged; only the cost differs. faer's LU bounds its fill by
 //!   the Cholesky factor of K^T K (any row pivoting fits in it), which on a
@@ -15,8 +16,9 @@
 //!   of K itself; K is symmetric up to the co-rotational and frictional terms, so S is a
 //!   close preconditioner.
 //!
-//!   The LDL^T is the expensive part (11,404 particles: 3 to 7 s, against 0.1 s for the
-//!   assembly of a tangent and 0.07 s per GMRES iteration), so it is kept across tangents:
+//!   The LDL^T is the expensive part (11,404 particles, loaded machine: 1.6-2.8 s, against
+//!   0.2-0.3 s for the assembly of a tangent and 0.08-0.15 s per GMRES iteration, nearly
+//!   all of it the two triangular solves with the factor), so it is kept across tangents:
 //!   `factor` installs the new K for GMRES and keeps the LDL^T of an earlier one as the
 //!   preconditioner while that staleness has cost at most [`STALE_ITERATIONS`] GMRES
 //!   iterations in total beyond the count of the first solve after the factorisation; the
@@ -44,7 +46,9 @@ use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par, Side};
 
 use super::gmres::Gmres;
+use super::ordering::nested_dissection;
 use super::{QuasiStaticReport, REGULARISATION};
+use faer::perm::PermRef;
 
 /// out = K x for K in compressed sparse columns.
 fn csc_mul(col_ptr: &[usize], row_idx: &[usize], values: &[f64], x: &[f64], out: &mut [f64]) {
@@ -107,8 +111,21 @@ pub struct BlockLu {
     stats: SolverStats,
     /// A method chosen by the caller instead of by size (tests, benchmarks).
     method_override: Option<Method>,
+    /// The ordering of the LDL^T ([`ORDERING`]).
+    ordering: Ordering,
+    /// Block positions (m) for the nested dissection (`set_positions`).
+    positions: Vec<[f64; 3]>,
     /// Relative residual at which GMRES stops ([`ITERATIVE_TOLERANCE`]).
     tolerance: f64,
+}
+
+/// The fill-reducing ordering of the LDL^T (module docs).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Ordering {
+    /// faer's approximate minimum degree on the scalar pattern.
+    Amd,
+    /// Nested dissection of the block graph (module `ordering`).
+    NestedDissection,
 }
 
 /// How the linear systems are solved (module docs).
@@ -139,28 +156,35 @@ pub struct SolverStats {
 }
 
 /// Free particles from which the iterative method is used (module docs). Measured on
-/// diamond blocks (`tests::large_block_survey`, loaded machine, one thread), numeric
-/// factorisation LU / LDL^T of S: 0.33 s / 0.04 s at 1,162 particles, 2.4 s / 0.37 s at
-/// 3,056, 64 s / 14 s at 11,404 (peak memory 4.2 GB / 0.7 GB); one LU solve costs about one
+/// diamond blocks (`tests::large_block_survey`, loaded machine, one thread, AMD ordering
+/// and BiCGStab, the method's earlier Krylov solver), numeric factorisation LU / LDL^T of
+/// S: 0.33 s / 0.04 s at 1,162 particles, 2.4 s / 0.37 s at 3,056, 64 s / 14 s at 11,404 (peak memory 4.2 GB / 0.7 GB); one LU solve costs about one
 /// BiCGStab iteration (0.06 s at 3,056), and BiCGStab takes 1 to 6 iterations to 1e-6, so
 /// with few solves per factorisation the iterative method is cheaper from about 1,000
 /// particles on; with many (a factorisation kept over many steps) the LU's solves are.
 pub const ITERATIVE_MIN_BLOCKS: usize = 1000;
-/// Relative residual ||K x - r|| / ||r|| at which BiCGStab stops. The Newton loop already
-/// solves with a kept (older) tangent while the residual contracts by REUSE_RATE = 0.5 per
-/// iteration, so its step is in error by far more than 1e-4 of the current K^-1 r; the
-/// residual and the convergence criterion are evaluated exactly whatever the step.
-/// Measured on `diamond_block_11`, first three steps (`tests/quasi_static_large.rs`,
-/// loaded machine): 1e-4 and 1e-6 give the same Newton iterations (15, 9, 8) and reaction
-/// forces to 7 digits, with solve times 30 s / 27 s / 19 s against 40 s / 33 s / 30 s.
+/// Relative residual ||K x - r|| / ||r|| at which GMRES stops: an inexact Newton step
+/// (the residual and the convergence criterion are evaluated exactly whatever the step).
+/// Measured with BiCGStab and modified Newton on `diamond_block_11`, first three steps
+/// (`tests/quasi_static_large.rs`, loaded machine): 1e-4 and 1e-6 gave the same Newton
+/// iterations (15, 9, 8) and reaction forces to 7 digits, with solve times 30 s / 27 s /
+/// 19 s against 40 s / 33 s / 30 s.
 pub const ITERATIVE_TOLERANCE: f64 = 1e-4;
+/// The ordering of the LDL^T. Measured on `diamond_block_11` (11,404 particles, 68,424
+/// unknowns, nnz(K) 1.94 M, `tests::large_block_survey` with `QL_AMP=1e-7`, one thread,
+/// load average 5 on 2 cores, runs interleaved): faer's AMD 54.0 M stored values of the
+/// factor, numeric factorisation 4.7-5.4 s (three runs), peak RSS of the process 531 MB,
+/// solve (4 GMRES iterations) 0.56-0.58 s; coordinate bisection (module `ordering`)
+/// 29.4 M values, 1.6-2.8 s, 338 MB, 0.33-0.58 s.
+pub const ORDERING: Ordering = Ordering::NestedDissection;
 /// GMRES iterations before the fallbacks (module docs; the Krylov basis of 68,424
 /// unknowns then takes 44 MB).
 pub const ITERATIVE_MAX_ITERS: usize = 40;
 /// Extra GMRES iterations (module docs) that a kept LDL^T of an earlier tangent may cost
 /// before the next tangent is factorised: about the cost of one numeric factorisation in
-/// iterations (11,404 particles, loaded machine: 3 to 7 s against 0.07 s per iteration).
-pub const STALE_ITERATIONS: usize = 40;
+/// iterations (11,404 particles, loaded machine: 1.6-2.8 s against 0.08-0.15 s per
+/// iteration).
+pub const STALE_ITERATIONS: usize = 15;
 
 impl Default for BlockLu {
     fn default() -> Self {
@@ -197,6 +221,8 @@ impl Default for BlockLu {
             gmres: Gmres::default(),
             stats: SolverStats::default(),
             method_override: None,
+            ordering: ORDERING,
+            positions: Vec::new(),
             tolerance: ITERATIVE_TOLERANCE,
         }
     }
@@ -327,6 +353,13 @@ impl BlockLu {
     /// Adds -jac of a one-particle law.
     pub fn add_single(&mut self, k: usize, jac: &[[f64; 6]; 6]) {
         self.add_block(k, k, jac, 0, 0);
+    }
+
+    /// The positions (m) of the blocks' particles, for the ordering of the next symbolic
+    /// factorisation (the nested dissection; without them, AMD).
+    pub fn set_positions(&mut self, positions: impl Iterator<Item = [f64; 3]>) {
+        self.positions.clear();
+        self.positions.extend(positions);
     }
 
     /// Marks the blocks of particles held by nothing.
@@ -510,18 +543,42 @@ impl BlockLu {
         self.lu_valid
     }
 
-    /// LDL^T of S (symbolic with AMD on the first call for a pattern); false on a zero
-    /// pivot.
+    /// LDL^T of S (symbolic on the first call for a pattern, ordered by [`ORDERING`]);
+    /// false on a zero pivot.
     fn factor_ldlt(&mut self, report: &mut QuasiStaticReport) -> bool {
         let n = 6 * self.n_blocks;
         let sym =
             SymbolicSparseColMatRef::new_checked(n, n, &self.sym_col_ptr, None, &self.sym_row_idx);
         if self.chol_symbolic.is_none() {
             let t0 = Instant::now();
+            // Nested dissection of the block graph, each block's 6 unknowns together.
+            let (mut fwd, mut inv) = (Vec::new(), vec![0; n]);
+            // Without the positions of every block: AMD.
+            let ordering = match self.ordering {
+                Ordering::NestedDissection if self.positions.len() == self.n_blocks => {
+                    Ordering::NestedDissection
+                }
+                _ => Ordering::Amd,
+            };
+            if ordering == Ordering::NestedDissection {
+                let rows: Vec<usize> = self.keys.iter().map(|&(r, _)| r as usize).collect();
+                let cs = &self.col_start;
+                let blocks = nested_dissection(&self.positions, |v| &rows[cs[v]..cs[v + 1]]);
+                fwd.extend(blocks.iter().flat_map(|&b| (0..6).map(move |a| 6 * b + a)));
+                for (i, &v) in fwd.iter().enumerate() {
+                    inv[v] = i;
+                }
+            }
+            let ordering = match ordering {
+                Ordering::Amd => SymmetricOrdering::Amd,
+                Ordering::NestedDissection => {
+                    SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n))
+                }
+            };
             match factorize_symbolic_cholesky(
                 sym,
                 Side::Lower,
-                SymmetricOrdering::Amd,
+                ordering,
                 CholeskySymbolicParams::default(),
             ) {
                 Ok(c) => {
@@ -696,6 +753,11 @@ mod tests {
         if let Ok(t) = std::env::var("QL_TOL") {
             lu.tolerance = t.parse().unwrap();
         }
+        match std::env::var("QL_ORDERING").as_deref() {
+            Ok("amd") => lu.ordering = Ordering::Amd,
+            Ok("nd") => lu.ordering = Ordering::NestedDissection,
+            _ => {}
+        }
         w.set_trial(&layout, &c, &du, u_m, 1.0);
         let mut e = Eval::default();
         w.evaluate(&layout, &c, &du, 1.0, &mut e, Some(&mut lu));
@@ -856,18 +918,17 @@ mod tests {
                 let t0 = Instant::now();
                 assert!(lu.factor(&mut report));
                 let t_first = t0.elapsed().as_secs_f64();
-                let t0 = Instant::now();
-                assert!(lu.factor(&mut report));
-                let t_numeric = t0.elapsed().as_secs_f64();
+                let t_numeric = report.factorization_time_s / report.factorizations as f64;
                 let mut x = r.clone();
                 let t0 = Instant::now();
                 lu.solve(&mut x, &mut report);
                 let t_solve = t0.elapsed().as_secs_f64();
                 let s = lu.stats();
                 println!(
-                    "cells {n} ({} free particles, {} unknowns) {method:?}: nnz(K) {}, asymmetry {:.2e}, assembly {t_asm:.2} s, symbolic {:.2} s, first factorisation {t_first:.2} s, numeric {t_numeric:.2} s, LDL^T values {}, solve {t_solve:.3} s ({} GMRES iterations, {} LU fallbacks), residual {:.1e}",
+                    "cells {n} ({} free particles, {} unknowns) {method:?} {:?}: nnz(K) {}, asymmetry {:.2e}, assembly {t_asm:.2} s, symbolic {:.2} s, first factorisation {t_first:.2} s, of which numeric {t_numeric:.2} s, LDL^T values {}, solve {t_solve:.3} s ({} GMRES iterations, {} LU fallbacks), residual {:.1e}",
                     lu.n_blocks,
                     6 * lu.n_blocks,
+                    lu.ordering,
                     s.matrix_nnz,
                     asymmetry(&lu),
                     s.symbolic_time_s,
