@@ -650,6 +650,9 @@ impl World {
                 }
                 zero_pinned(&e.pinned, &mut step);
                 let t0 = Instant::now();
+                // With the residual within tolerance the solve only has to tell whether
+                // the correction's energy is (sparse::CHECK_TOLERANCE).
+                cache.lu.set_check_only(small);
                 cache.lu.solve(&mut step, report);
                 report.solve_time_s += t0.elapsed().as_secs_f64();
                 if secant_used {

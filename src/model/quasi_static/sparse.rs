@@ -117,6 +117,8 @@ pub struct BlockLu {
     positions: Vec<[f64; 3]>,
     /// Relative residual at which GMRES stops ([`ITERATIVE_TOLERANCE`]).
     tolerance: f64,
+    /// The next solves only check convergence ([`CHECK_TOLERANCE`], `set_check_only`).
+    check_only: bool,
 }
 
 /// The fill-reducing ordering of the LDL^T (module docs).
@@ -177,6 +179,15 @@ pub const ITERATIVE_TOLERANCE: f64 = 1e-4;
 /// solve (4 GMRES iterations) 0.56-0.58 s; coordinate bisection (module `ordering`)
 /// 29.4 M values, 1.6-2.8 s, 338 MB, 0.33-0.58 s.
 pub const ORDERING: Ordering = Ordering::NestedDissection;
+/// Relative residual at which GMRES stops when the solve only checks convergence
+/// (`set_check_only`): the residual already meets its tolerance and Newton asks for the
+/// energy |du . r| of the correction du = K^-1 r it would take (module docs). A correction
+/// solved to 1e-2 has that energy to about 1e-2 relative (its error is K^-1 of a residual
+/// 1e-2 of r), and du is taken, as any inexact Newton step, only when the energy is above
+/// its tolerance; the residual is then below its tolerance already. Measured on
+/// `diamond_block_11` (`tests/quasi_static_large.rs`, loaded machine): that last solve of
+/// each step took 8-12 GMRES iterations to 1e-4.
+pub const CHECK_TOLERANCE: f64 = 1e-2;
 /// GMRES iterations before the fallbacks (module docs; the Krylov basis of 68,424
 /// unknowns then takes 44 MB).
 pub const ITERATIVE_MAX_ITERS: usize = 40;
@@ -224,6 +235,7 @@ impl Default for BlockLu {
             ordering: ORDERING,
             positions: Vec::new(),
             tolerance: ITERATIVE_TOLERANCE,
+            check_only: false,
         }
     }
 }
@@ -627,6 +639,7 @@ impl BlockLu {
         let ldlt = LdltRef::new(cs, &self.chol_values);
         let (col_ptr, row_idx, values) = (&self.col_ptr, &self.row_idx, &self.values);
         self.x.resize(n, 0.0);
+        let check_only = self.check_only;
         let result = self.gmres.solve(
             |x, out| csc_mul(col_ptr, row_idx, values, x, out),
             |v| {
@@ -639,15 +652,22 @@ impl BlockLu {
             },
             rhs,
             &mut self.x,
-            self.tolerance,
+            if check_only {
+                CHECK_TOLERANCE.max(self.tolerance)
+            } else {
+                self.tolerance
+            },
             ITERATIVE_MAX_ITERS,
         );
         self.stats.iterative_solves += 1;
         match result {
             Some(iters) => {
                 self.stats.iterative_iterations += iters as u32;
-                let fresh = *self.fresh_iterations.get_or_insert(iters);
-                self.stale_iterations += iters.saturating_sub(fresh);
+                // The staleness is counted on the full solves only.
+                if !check_only {
+                    let fresh = *self.fresh_iterations.get_or_insert(iters);
+                    self.stale_iterations += iters.saturating_sub(fresh);
+                }
                 rhs.copy_from_slice(&self.x);
                 true
             }
@@ -686,6 +706,12 @@ impl BlockLu {
             Par::Seq,
             MemStack::new(scratch),
         );
+    }
+
+    /// Whether the next solves only check convergence (iterative method: to
+    /// [`CHECK_TOLERANCE`]; the LU's solves are exact whatever this says).
+    pub fn set_check_only(&mut self, check_only: bool) {
+        self.check_only = check_only;
     }
 
     /// The linear solver's counters (diagnostics and benchmarks; not yet in the report).
