@@ -27,6 +27,9 @@
 //!   [`ITERATIVE_MAX_ITERS`] iterations with a stale preconditioner, the current S is
 //!   factorised and the solve retried; should the LDL^T hit a zero pivot or GMRES fail with
 //!   the current one, the LU of K is computed and used instead.
+//!
+//!   A solve that only checks convergence (Newton's residual is within its tolerance and it
+//!   asks for the energy of the correction, `set_check_only`) stops at [`CHECK_TOLERANCE`].
 
 use std::collections::HashMap;
 use std::time::Instant;
@@ -911,6 +914,42 @@ mod tests {
         );
         assert!(res < 1e-10, "{res:.2e}");
         assert!(diff < 1e-7, "{diff:.2e}");
+    }
+
+    /// A solve that only checks convergence stops at CHECK_TOLERANCE: with the LDL^T of the
+    /// cube's 20 um tangent kept and the 30 um one installed (as in the test above), the
+    /// full solve to 1e-12 and the check-only one solve K_30 x = r_30 to relative residuals
+    /// <= 1e-12 and <= 1e-2 = CHECK_TOLERANCE respectively, the check-only one with fewer
+    /// GMRES iterations and a residual above 1e-10 (it stopped early; printed), and a
+    /// full solve after it is full again. Catches the flag ignored (a check-only residual
+    /// below 1e-10) and a check tolerance not met.
+    #[test]
+    fn check_only_solve_stops_at_the_check_tolerance() {
+        let kind = StructureKind::CubicTetrahedral;
+        let method = Method::SymmetricPreconditioned;
+        let (mut it, _) = assembled(kind.clone(), 20e-6, 1e-6, method);
+        let (later, r) = assembled(kind.clone(), 30e-6, 1e-6, method);
+        it.tolerance = 1e-12;
+        let mut report = QuasiStaticReport::default();
+        assert!(it.factor(&mut report));
+        it.blocks.clone_from(&later.blocks);
+        it.pinned.clone_from(&later.pinned);
+        assert!(it.factor(&mut report));
+        let mut res = [0.0; 3];
+        let mut iters = [0; 3];
+        for (k, check) in [false, true, false].into_iter().enumerate() {
+            it.set_check_only(check);
+            let before = it.stats().iterative_iterations;
+            let mut x = r.clone();
+            it.solve(&mut x, &mut report);
+            iters[k] = it.stats().iterative_iterations - before;
+            res[k] = relative_residual(&it, &x, &r);
+        }
+        println!("full / check-only / full: {iters:?} GMRES iterations, residuals {res:?}");
+        assert_eq!(it.stats().lu_fallbacks, 0);
+        assert!(res[0] <= 1e-12 && res[2] <= 1e-12, "{res:?}");
+        assert!(res[1] <= 1e-2 && res[1] > 1e-10, "{res:?}");
+        assert!(iters[1] < iters[0], "{iters:?}");
     }
 
     /// Survey of the two methods on diamond blocks (`QL_CELLS`, default 5 and 7 cells per
