@@ -104,16 +104,7 @@ fn scalar_law(
         if !b.intact[k] {
             continue;
         }
-        let (i, j) = (b.ends[k].0 as usize, b.ends[k].1 as usize);
-        let d = bond::deformation(
-            &p.position_m[i],
-            &p.position_m[j],
-            &p.orientation[i],
-            &p.orientation[j],
-            &b.attach_i[k],
-            &b.attach_j[k],
-            b.section[k].length_m,
-        );
+        let d = bond::deformation(&b.geometry(k, &p.position_m, &p.orientation));
         let l = b.coefficients[k].local_loads(&d);
         let s = l.stresses(b.section[k].radius_m);
         if fails(

@@ -559,28 +559,40 @@ pub(crate) fn deformation_l<T: Lane>(b: &BondInputL<T>, exact: T::Mask) -> Defor
     }
 }
 
+/// What the deformation of one bond depends on (SPEC.md section 2, total formulation): the
+/// centres and orientations of its two particles and the bond's constant reference (attached
+/// frames, undeformed length). One argument list for every evaluation of a single bond (the
+/// reports, the bond energy, the quasi-static Jacobian, the benchmarks).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BondGeometry {
+    /// Centre of particle i (m).
+    pub x_i: Vector3<f64>,
+    /// Centre of particle j (m).
+    pub x_j: Vector3<f64>,
+    /// Orientation of particle i.
+    pub q_i: UnitQuaternion<f64>,
+    /// Orientation of particle j.
+    pub q_j: UnitQuaternion<f64>,
+    /// The bond's reference frame in particle i's body frame.
+    pub attach_i: UnitQuaternion<f64>,
+    /// The bond's reference frame in particle j's body frame.
+    pub attach_j: UnitQuaternion<f64>,
+    /// Undeformed length L (m).
+    pub length_m: f64,
+}
+
 /// Co-rotated deformation of a bond from the particle states (SPEC.md section 2, total
-/// formulation). `attach_i`, `attach_j` are the bond's reference frame in the body frames
-/// of particles i and j; `q_i`, `q_j` the particle orientations. The one-lane
-/// [`deformation_l`].
-pub fn deformation(
-    x_i: &Vector3<f64>,
-    x_j: &Vector3<f64>,
-    q_i: &UnitQuaternion<f64>,
-    q_j: &UnitQuaternion<f64>,
-    attach_i: &UnitQuaternion<f64>,
-    attach_j: &UnitQuaternion<f64>,
-    length_m: f64,
-) -> BondDeformation {
+/// formulation). The one-lane [`deformation_l`].
+pub fn deformation(g: &BondGeometry) -> BondDeformation {
     let d = deformation_l(
         &BondInputL {
-            x_i: V3::of(x_i),
-            x_j: V3::of(x_j),
-            q_i: QuatL::of(q_i),
-            q_j: QuatL::of(q_j),
-            attach_i: QuatL::of(attach_i),
-            attach_j: QuatL::of(attach_j),
-            length_m,
+            x_i: V3::of(&g.x_i),
+            x_j: V3::of(&g.x_j),
+            q_i: QuatL::of(&g.q_i),
+            q_j: QuatL::of(&g.q_j),
+            attach_i: QuatL::of(&g.attach_i),
+            attach_j: QuatL::of(&g.attach_j),
+            length_m: g.length_m,
         },
         true,
     );
@@ -809,6 +821,25 @@ impl Bonds {
     pub fn intact_count(&self) -> usize {
         self.intact.iter().filter(|&&b| b).count()
     }
+
+    /// The geometry of bond `k` with its particles at `position_m` (m) and `orientation`.
+    pub fn geometry(
+        &self,
+        k: usize,
+        position_m: &[Vector3<f64>],
+        orientation: &[UnitQuaternion<f64>],
+    ) -> BondGeometry {
+        let (i, j) = (self.ends[k].0 as usize, self.ends[k].1 as usize);
+        BondGeometry {
+            x_i: position_m[i],
+            x_j: position_m[j],
+            q_i: orientation[i],
+            q_j: orientation[j],
+            attach_i: self.attach_i[k],
+            attach_j: self.attach_j[k],
+            length_m: self.section[k].length_m,
+        }
+    }
 }
 
 /// Whether a bond with these stresses fails (SPEC.md section 2: first exceedance).
@@ -914,7 +945,15 @@ mod tests {
         let q_i = UnitQuaternion::from_scaled_axis(Vector3::new(d[3], d[4], d[5]));
         let q_j = UnitQuaternion::from_scaled_axis(Vector3::new(d[9], d[10], d[11]));
         let id = UnitQuaternion::identity();
-        let def = deformation(&x_i, &x_j, &q_i, &q_j, &id, &id, l);
+        let def = deformation(&BondGeometry {
+            x_i,
+            x_j,
+            q_i,
+            q_j,
+            attach_i: id,
+            attach_j: id,
+            length_m: l,
+        });
         let act = c.local_loads(&def).action(&def.frame);
         let f_lin = k * d;
         let got = [
@@ -943,15 +982,15 @@ mod tests {
         let c = s.coefficients();
         let id = UnitQuaternion::identity();
         let l = s.length_m;
-        let def = deformation(
-            &Vector3::zeros(),
-            &Vector3::new(l * 1.001, 0.0, 0.0),
-            &id,
-            &id,
-            &id,
-            &id,
-            l,
-        );
+        let def = deformation(&BondGeometry {
+            x_i: Vector3::zeros(),
+            x_j: Vector3::new(l * 1.001, 0.0, 0.0),
+            q_i: id,
+            q_j: id,
+            attach_i: id,
+            attach_j: id,
+            length_m: l,
+        });
         let loads = c.local_loads(&def);
         assert!(loads.axial_n > 0.0);
         let act = loads.action(&def.frame);

@@ -603,15 +603,7 @@ mod tests {
                 continue;
             }
             let (i, j) = (bonds.ends[k].0 as usize, bonds.ends[k].1 as usize);
-            let d = deformation(
-                &p.position_m[i],
-                &p.position_m[j],
-                &p.orientation[i],
-                &p.orientation[j],
-                &bonds.attach_i[k],
-                &bonds.attach_j[k],
-                bonds.section[k].length_m,
-            );
+            let d = deformation(&bonds.geometry(k, &p.position_m, &p.orientation));
             let l = bonds.coefficients[k].local_loads(&d);
             let s = l.stresses(bonds.section[k].radius_m);
             if fails(
@@ -687,16 +679,7 @@ mod tests {
         // The inputs reach the rare branches.
         let theta_max = (0..bonds.len())
             .map(|k| {
-                let (i, j) = (bonds.ends[k].0 as usize, bonds.ends[k].1 as usize);
-                let d = deformation(
-                    &p.position_m[i],
-                    &p.position_m[j],
-                    &p.orientation[i],
-                    &p.orientation[j],
-                    &bonds.attach_i[k],
-                    &bonds.attach_j[k],
-                    bonds.section[k].length_m,
-                );
+                let d = deformation(&bonds.geometry(k, &p.position_m, &p.orientation));
                 d.theta_i.norm().max(d.theta_j.norm())
             })
             .fold(0.0, f64::max);

@@ -829,18 +829,14 @@ impl World {
     /// Co-rotated deformation of bond `k` at the current particle state (the force law's
     /// kinematics, `bond::deformation`), whether intact or not.
     pub fn bond_deformation(&self, k: usize) -> bond::BondDeformation {
-        let b = &self.bonds;
+        bond::deformation(&self.bond_geometry(k))
+    }
+
+    /// The geometry of bond `k` at the current particle state (what its deformation
+    /// depends on).
+    pub fn bond_geometry(&self, k: usize) -> bond::BondGeometry {
         let p = &self.particles;
-        let (i, j) = (b.ends[k].0 as usize, b.ends[k].1 as usize);
-        bond::deformation(
-            &p.position_m[i],
-            &p.position_m[j],
-            &p.orientation[i],
-            &p.orientation[j],
-            &b.attach_i[k],
-            &b.attach_j[k],
-            b.section[k].length_m,
-        )
+        self.bonds.geometry(k, &p.position_m, &p.orientation)
     }
 
     /// The Hertz-Mindlin contact of particles i and j (SPEC.md section 3) at the current
@@ -1301,23 +1297,10 @@ impl World {
 
     /// Elastic energy stored in the intact bonds (J).
     pub fn bond_energy_j(&self) -> f64 {
-        let p = &self.particles;
         let b = &self.bonds;
         (0..b.len())
             .filter(|&k| b.intact[k])
-            .map(|k| {
-                let (i, j) = (b.ends[k].0 as usize, b.ends[k].1 as usize);
-                let d = bond::deformation(
-                    &p.position_m[i],
-                    &p.position_m[j],
-                    &p.orientation[i],
-                    &p.orientation[j],
-                    &b.attach_i[k],
-                    &b.attach_j[k],
-                    b.section[k].length_m,
-                );
-                b.coefficients[k].strain_energy_j(&d)
-            })
+            .map(|k| b.coefficients[k].strain_energy_j(&self.bond_deformation(k)))
             .sum()
     }
 

@@ -9,7 +9,7 @@
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::dual::{add, cross, dot, mul, norm, scl, sub, vc, Dual, Re, Q, V3};
-use crate::model::bond::BeamCoefficients;
+use crate::model::bond::{BeamCoefficients, BondGeometry};
 use crate::model::contact::ContactPair;
 
 /// Loads of one bond on its two particles: force on i, moment on i, force on j, moment on
@@ -94,17 +94,7 @@ pub fn bond_loads<T: Re>(
 /// 12x12 Jacobian d(loads)/d(dx_i, dphi_i, dx_j, dphi_j) of a bond at a state, with the
 /// rotations perturbed by spatial (world-frame) rotation increments, q -> exp(dphi) q.
 /// Row-major: `jac[r][c]`, rows as [`BondLoads`] flattened.
-#[allow(clippy::too_many_arguments)]
-pub fn bond_jacobian(
-    x_i: &Vector3<f64>,
-    x_j: &Vector3<f64>,
-    q_i: &UnitQuaternion<f64>,
-    q_j: &UnitQuaternion<f64>,
-    attach_i: &UnitQuaternion<f64>,
-    attach_j: &UnitQuaternion<f64>,
-    length_m: f64,
-    c: &BeamCoefficients,
-) -> [[f64; 12]; 12] {
+pub fn bond_jacobian(g: &BondGeometry, c: &BeamCoefficients) -> [[f64; 12]; 12] {
     type D = Dual<12>;
     let pos = |x: &Vector3<f64>, k0: usize| -> V3<D> {
         [D::var(x.x, k0), D::var(x.y, k0 + 1), D::var(x.z, k0 + 2)]
@@ -119,13 +109,13 @@ pub fn bond_jacobian(
         .mul(&Q::c(q))
     };
     let loads = bond_loads(
-        pos(x_i, 0),
-        pos(x_j, 6),
-        &rot(q_i, 3),
-        &rot(q_j, 9),
-        attach_i,
-        attach_j,
-        length_m,
+        pos(&g.x_i, 0),
+        pos(&g.x_j, 6),
+        &rot(&g.q_i, 3),
+        &rot(&g.q_j, 9),
+        &g.attach_i,
+        &g.attach_j,
+        g.length_m,
         c,
     );
     flatten(&loads)
@@ -382,7 +372,15 @@ mod tests {
         let a_j = UnitQuaternion::from_scaled_axis(Vector3::new(0.3, -0.2, 0.1)) * a_i;
         let q_i = UnitQuaternion::from_scaled_axis(Vector3::new(0.9, 0.4, -1.3));
         let q_j = UnitQuaternion::from_scaled_axis(Vector3::new(0.8, 0.5, -1.2));
-        let d = bond::deformation(&x_i, &x_j, &q_i, &q_j, &a_i, &a_j, l);
+        let d = bond::deformation(&bond::BondGeometry {
+            x_i,
+            x_j,
+            q_i,
+            q_j,
+            attach_i: a_i,
+            attach_j: a_j,
+            length_m: l,
+        });
         let act = c.local_loads(&d).action(&d.frame);
         let got = bond_loads::<f64>(
             vc(&x_i),

@@ -831,16 +831,7 @@ impl World {
             e.torques[i] += a.moment_on_i_n_m;
             e.torques[j] += a.moment_on_j_n_m;
             if let Some(lu) = lu.as_deref_mut() {
-                let mut jac = linearize::bond_jacobian(
-                    &p.position_m[i],
-                    &p.position_m[j],
-                    &p.orientation[i],
-                    &p.orientation[j],
-                    &b.attach_i[k],
-                    &b.attach_j[k],
-                    b.section[k].length_m,
-                    &b.coefficients[k],
-                );
+                let mut jac = linearize::bond_jacobian(&self.bond_geometry(k), &b.coefficients[k]);
                 // Spatial rotation increments -> unknowns theta: columns times J_l(theta).
                 for (end, part) in [(0usize, i), (1, j)] {
                     if let Some(f) = layout.dof(part) {
