@@ -196,6 +196,92 @@ impl Platens {
     pub fn top_z_m(&self) -> f64 {
         self.top_z0_m - self.displacement_m
     }
+
+    /// Where the two platen surfaces are and how they move now.
+    pub fn planes(&self) -> PlatenPlanes {
+        PlatenPlanes {
+            bottom_z_m: self.bottom_z_m,
+            top_z_m: self.top_z_m(),
+            top_velocity_m_s: -Vector3::z() * self.velocity_m_s,
+        }
+    }
+
+    /// The tangential histories of every particle with the platen on `side` (m).
+    pub fn history_m(&self, side: PlatenSide) -> &[Vector3<f64>] {
+        match side {
+            PlatenSide::Bottom => &self.bottom_history_m,
+            PlatenSide::Top => &self.top_history_m,
+        }
+    }
+
+    /// [`Self::history_m`], mutable.
+    pub fn history_m_mut(&mut self, side: PlatenSide) -> &mut [Vector3<f64>] {
+        match side {
+            PlatenSide::Bottom => &mut self.bottom_history_m,
+            PlatenSide::Top => &mut self.top_history_m,
+        }
+    }
+}
+
+/// One of the two platens.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlatenSide {
+    /// The bottom platen (fixed), under the particles.
+    Bottom = 0,
+    /// The top platen (moving down by the prescribed displacement), over the particles.
+    Top = 1,
+}
+
+impl PlatenSide {
+    /// Both platens, bottom first: the order of every loop over them.
+    pub const BOTH: [PlatenSide; 2] = [PlatenSide::Bottom, PlatenSide::Top];
+
+    /// Unit normal from the platen (body 1 of its contacts) to the particles (body 2): +z
+    /// for the bottom platen, -z for the top one.
+    pub fn normal(self) -> Vector3<f64> {
+        match self {
+            PlatenSide::Bottom => Vector3::z(),
+            PlatenSide::Top => -Vector3::z(),
+        }
+    }
+}
+
+/// The two platen surfaces at one instant ([`Platens::planes`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlatenPlanes {
+    /// z of the bottom platen surface (m).
+    pub bottom_z_m: f64,
+    /// z of the top platen surface (m).
+    pub top_z_m: f64,
+    /// Velocity of the top platen (m/s), -z while it moves down.
+    pub top_velocity_m_s: Vector3<f64>,
+}
+
+impl PlatenPlanes {
+    /// z of the surface of the platen on `side` (m).
+    pub fn surface_z_m(&self, side: PlatenSide) -> f64 {
+        match side {
+            PlatenSide::Bottom => self.bottom_z_m,
+            PlatenSide::Top => self.top_z_m,
+        }
+    }
+
+    /// Overlap (m) of a sphere of radius `r_m` centred at height `z_m` with the platen on
+    /// `side`, positive when they touch.
+    pub fn overlap_m(&self, side: PlatenSide, z_m: f64, r_m: f64) -> f64 {
+        match side {
+            PlatenSide::Bottom => self.bottom_z_m - (z_m - r_m),
+            PlatenSide::Top => (z_m + r_m) - self.top_z_m,
+        }
+    }
+
+    /// Velocity of the platen on `side` (m/s); the bottom platen stands still.
+    pub fn velocity_m_s(&self, side: PlatenSide) -> Vector3<f64> {
+        match side {
+            PlatenSide::Bottom => Vector3::zeros(),
+            PlatenSide::Top => self.top_velocity_m_s,
+        }
+    }
 }
 
 #[cfg(test)]

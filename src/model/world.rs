@@ -16,10 +16,12 @@ use super::bond::{
 };
 use super::bond_kernel::BondKernel;
 pub use super::bond_kernel::KernelPath;
-use super::contact::{damping_ratio, effective_shear, effective_youngs, harmonic, ContactPair};
+use super::contact::{
+    damping_ratio, effective_shear, effective_youngs, harmonic, ContactForce, ContactPair,
+};
 use super::neighbor::NeighborList;
 use super::particles::{Constraint, Particles};
-use super::platen::{PlatenPath, Platens};
+use super::platen::{PlatenPath, PlatenPlanes, PlatenSide, Platens};
 use super::{ModelError, Params};
 use crate::structure::{cluster_labels, Structure};
 
@@ -962,9 +964,7 @@ impl World {
             skin,
             neighbours_rebuilt,
         );
-        let top_z = self.platens.top_z_m();
-        let bottom_z = self.platens.bottom_z_m;
-        let platen_v = -Vector3::z() * self.platens.velocity_m_s;
+        let planes = self.platens.planes();
         let (p, mat, params) = (&self.particles, &self.materials, &self.params);
         let pl = &self.platens;
         let n_c = pl.candidates.len();
@@ -973,49 +973,28 @@ impl World {
             for (k, out) in out.iter_mut().enumerate() {
                 let i = pl.candidates[start + k] as usize;
                 let pair = platen_contact_pair(p, mat, params, i);
-                let r = p.radius_m[i];
-                let z = p.position_m[i].z;
-                let ob = bottom_z - (z - r);
-                let ot = (z + r) - top_z;
-                *out = PlatenForce {
-                    bottom_overlap_m: ob,
-                    top_overlap_m: ot,
-                    ..PlatenForce::default()
-                };
-                // Bottom platen (body 1) under particle (body 2): normal +z.
-                if ob > 0.0 {
-                    let n = Vector3::z();
-                    let v_rel = p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r));
-                    out.bottom_history_m = pl.bottom_history_m[i];
-                    let f = pair.evaluate(
-                        ob,
-                        &n,
-                        &v_rel,
-                        &p.angular_velocity_rad_s[i],
-                        &mut out.bottom_history_m,
-                        h,
-                    );
-                    out.bottom_force_n = f.force_on_2_n;
-                    out.bottom_torque_n_m =
-                        (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
-                }
-                // Top platen (body 1) over particle (body 2): normal -z.
-                if ot > 0.0 {
-                    let n = -Vector3::z();
-                    let v_rel =
-                        p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r)) - platen_v;
-                    out.top_history_m = pl.top_history_m[i];
-                    let f = pair.evaluate(
-                        ot,
-                        &n,
-                        &v_rel,
-                        &p.angular_velocity_rad_s[i],
-                        &mut out.top_history_m,
-                        h,
-                    );
-                    out.top_force_n = f.force_on_2_n;
-                    out.top_torque_n_m =
-                        (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
+                let (r, z) = (p.radius_m[i], p.position_m[i].z);
+                for side in PlatenSide::BOTH {
+                    let o = &mut out.sides[side as usize];
+                    *o = PlatenSideForce {
+                        overlap_m: planes.overlap_m(side, z, r),
+                        ..PlatenSideForce::default()
+                    };
+                    if o.overlap_m > 0.0 {
+                        o.history_m = pl.history_m(side)[i];
+                        let (f, torque) = platen_contact_load(
+                            p,
+                            &pair,
+                            &planes,
+                            side,
+                            i,
+                            o.overlap_m,
+                            &mut o.history_m,
+                            h,
+                        );
+                        o.force_n = f.force_on_2_n;
+                        o.torque_n_m = torque;
+                    }
                 }
             }
         };
@@ -1027,8 +1006,9 @@ impl World {
         } else {
             work(0, out);
         }
-        let mut top = 0.0;
-        let mut bottom = 0.0;
+        // Reactions positive in compression: the particles' forces along each platen's
+        // normal, summed in candidate order.
+        let mut reaction = [0.0; 2];
         // The first particle-platen overlap beyond the Hertz range (platen, particle,
         // overlap, radius), warned about after the loop.
         let mut large: Option<(&str, usize, f64, f64)> = None;
@@ -1042,7 +1022,7 @@ impl World {
         for (k, c) in self.platen_contacts.iter().enumerate() {
             let i = pl.candidates[k] as usize;
             let r = p.radius_m[i];
-            let (ob, ot) = (c.bottom_overlap_m, c.top_overlap_m);
+            let [ob, ot] = c.sides.map(|s| s.overlap_m);
             if large.is_none() && ob.max(ot) > limit * r {
                 large = Some(if ob > ot {
                     ("bottom", i, ob, r)
@@ -1050,24 +1030,21 @@ impl World {
                     ("top", i, ot, r)
                 });
             }
-            // Histories are reset when a contact ends (written only if non-zero).
-            if ob > 0.0 {
-                p.force_n[i] += c.bottom_force_n;
-                p.torque_n_m[i] += c.bottom_torque_n_m;
-                bottom += c.bottom_force_n.z;
-                pl.bottom_history_m[i] = c.bottom_history_m;
-            } else if pl.bottom_history_m[i] != Vector3::zeros() {
-                pl.bottom_history_m[i] = Vector3::zeros();
-            }
-            if ot > 0.0 {
-                p.force_n[i] += c.top_force_n;
-                p.torque_n_m[i] += c.top_torque_n_m;
-                top -= c.top_force_n.z;
-                pl.top_history_m[i] = c.top_history_m;
-            } else if pl.top_history_m[i] != Vector3::zeros() {
-                pl.top_history_m[i] = Vector3::zeros();
+            for side in PlatenSide::BOTH {
+                let s = &c.sides[side as usize];
+                let history = &mut pl.history_m_mut(side)[i];
+                // Histories are reset when a contact ends (written only if non-zero).
+                if s.overlap_m > 0.0 {
+                    p.force_n[i] += s.force_n;
+                    p.torque_n_m[i] += s.torque_n_m;
+                    reaction[side as usize] += side.normal().z * s.force_n.z;
+                    *history = s.history_m;
+                } else if *history != Vector3::zeros() {
+                    *history = Vector3::zeros();
+                }
             }
         }
+        let [bottom, top] = reaction;
         self.platens.top_reaction_n = top;
         self.platens.bottom_reaction_n = bottom;
         if let Some((platen, i, overlap, r)) = large {
@@ -1227,51 +1204,26 @@ impl World {
         if !self.platens.enabled {
             return out;
         }
-        let top_z = self.platens.top_z_m();
-        let bottom_z = self.platens.bottom_z_m;
-        let platen_v = -Vector3::z() * self.platens.velocity_m_s;
+        let planes = self.platens.planes();
         for i in 0..p.len() {
-            let r = p.radius_m[i];
-            let z = p.position_m[i].z;
+            let (r, z) = (p.radius_m[i], p.position_m[i].z);
             let pair = self.platen_contact_pair(i);
-            // As `platen_forces`: bottom normal +z, top normal -z, the top platen moving.
-            for (overlap, n, v_platen, history, partner, plane_z) in [
-                (
-                    bottom_z - (z - r),
-                    Vector3::z(),
-                    Vector3::zeros(),
-                    self.platens.bottom_history_m[i],
-                    ContactPartner::BottomPlaten,
-                    bottom_z,
-                ),
-                (
-                    (z + r) - top_z,
-                    -Vector3::z(),
-                    platen_v,
-                    self.platens.top_history_m[i],
-                    ContactPartner::TopPlaten,
-                    top_z,
-                ),
-            ] {
+            for side in PlatenSide::BOTH {
+                let overlap = planes.overlap_m(side, z, r);
                 if overlap <= 0.0 {
                     continue;
                 }
-                let v_rel =
-                    p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r)) - v_platen;
-                let mut h = history;
-                let f = pair.evaluate(
-                    overlap,
-                    &n,
-                    &v_rel,
-                    &p.angular_velocity_rad_s[i],
-                    &mut h,
-                    0.0,
-                );
+                let mut history = self.platens.history_m(side)[i];
+                let (f, _) =
+                    platen_contact_load(p, &pair, &planes, side, i, overlap, &mut history, 0.0);
                 let mut point = p.position_m[i];
-                point.z = plane_z;
+                point.z = planes.surface_z_m(side);
                 out.push(ContactReport {
                     i,
-                    partner,
+                    partner: match side {
+                        PlatenSide::Bottom => ContactPartner::BottomPlaten,
+                        PlatenSide::Top => ContactPartner::TopPlaten,
+                    },
                     point_m: point,
                     normal_force_n: f.normal_n,
                     tangential_force_n: f.tangential_on_2_n.norm(),
@@ -1522,26 +1474,57 @@ struct PairForce {
     torque_on_i_n_m: Vector3<f64>,
 }
 
-/// What one platen contact adds to its particle, computed in parallel and accumulated in
-/// candidate order ([`World::platen_forces`]).
+/// What the two platen contacts of a candidate particle add to it, computed in parallel and
+/// accumulated in candidate order ([`World::platen_forces`]); indexed by [`PlatenSide`].
 #[derive(Debug, Clone, Copy, Default)]
 struct PlatenForce {
-    /// Overlap with the bottom platen (m), > 0 when touching.
-    bottom_overlap_m: f64,
-    /// Overlap with the top platen (m), > 0 when touching.
-    top_overlap_m: f64,
-    /// Force of the bottom platen on the particle (N).
-    bottom_force_n: Vector3<f64>,
-    /// Torque of the bottom platen on the particle (N m).
-    bottom_torque_n_m: Vector3<f64>,
-    /// Force of the top platen on the particle (N).
-    top_force_n: Vector3<f64>,
-    /// Torque of the top platen on the particle (N m).
-    top_torque_n_m: Vector3<f64>,
-    /// The bottom contact's tangential history after this step (m).
-    bottom_history_m: Vector3<f64>,
-    /// The top contact's tangential history after this step (m).
-    top_history_m: Vector3<f64>,
+    sides: [PlatenSideForce; 2],
+}
+
+/// One platen contact of [`PlatenForce`].
+#[derive(Debug, Clone, Copy, Default)]
+struct PlatenSideForce {
+    /// Overlap with the platen (m), > 0 when touching.
+    overlap_m: f64,
+    /// Force of the platen on the particle (N).
+    force_n: Vector3<f64>,
+    /// Torque of the platen on the particle (N m).
+    torque_n_m: Vector3<f64>,
+    /// The contact's tangential history after this step (m).
+    history_m: Vector3<f64>,
+}
+
+/// The Hertz-Mindlin contact of particle i (body 2) with the platen on `side` (body 1,
+/// flat and kinematic: R* = r_i, m* = m_i, SPEC.md section 3) at an overlap `overlap_m` > 0:
+/// the contact force on the particle and its torque about the particle centre (N m);
+/// `history` (m) is advanced over `h` (s). One evaluation for the force loop and the
+/// reports.
+#[allow(clippy::too_many_arguments)]
+fn platen_contact_load(
+    p: &Particles,
+    pair: &ContactPair,
+    planes: &PlatenPlanes,
+    side: PlatenSide,
+    i: usize,
+    overlap_m: f64,
+    history: &mut Vector3<f64>,
+    h: f64,
+) -> (ContactForce, Vector3<f64>) {
+    let n = side.normal();
+    let r = p.radius_m[i];
+    // Velocity of the particle's contact point relative to the platen's.
+    let v_rel = p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r))
+        - planes.velocity_m_s(side);
+    let f = pair.evaluate(
+        overlap_m,
+        &n,
+        &v_rel,
+        &p.angular_velocity_rad_s[i],
+        history,
+        h,
+    );
+    let torque = (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
+    (f, torque)
 }
 
 /// Neighbour pairs per parallel work item of the contact loop; below twice this it runs on
