@@ -198,6 +198,7 @@ impl Platens {
     }
 
     /// Where the two platen surfaces are and how they move now.
+    #[inline]
     pub fn planes(&self) -> PlatenPlanes {
         PlatenPlanes {
             bottom_z_m: self.bottom_z_m,
@@ -207,6 +208,7 @@ impl Platens {
     }
 
     /// The tangential histories of every particle with the platen on `side` (m).
+    #[inline]
     pub fn history_m(&self, side: PlatenSide) -> &[Vector3<f64>] {
         match side {
             PlatenSide::Bottom => &self.bottom_history_m,
@@ -215,6 +217,7 @@ impl Platens {
     }
 
     /// [`Self::history_m`], mutable.
+    #[inline]
     pub fn history_m_mut(&mut self, side: PlatenSide) -> &mut [Vector3<f64>] {
         match side {
             PlatenSide::Bottom => &mut self.bottom_history_m,
@@ -238,6 +241,7 @@ impl PlatenSide {
 
     /// Unit normal from the platen (body 1 of its contacts) to the particles (body 2): +z
     /// for the bottom platen, -z for the top one.
+    #[inline]
     pub fn normal(self) -> Vector3<f64> {
         match self {
             PlatenSide::Bottom => Vector3::z(),
@@ -259,6 +263,7 @@ pub struct PlatenPlanes {
 
 impl PlatenPlanes {
     /// z of the surface of the platen on `side` (m).
+    #[inline]
     pub fn surface_z_m(&self, side: PlatenSide) -> f64 {
         match side {
             PlatenSide::Bottom => self.bottom_z_m,
@@ -268,6 +273,7 @@ impl PlatenPlanes {
 
     /// Overlap (m) of a sphere of radius `r_m` centred at height `z_m` with the platen on
     /// `side`, positive when they touch.
+    #[inline]
     pub fn overlap_m(&self, side: PlatenSide, z_m: f64, r_m: f64) -> f64 {
         match side {
             PlatenSide::Bottom => self.bottom_z_m - (z_m - r_m),
@@ -276,6 +282,7 @@ impl PlatenPlanes {
     }
 
     /// Velocity of the platen on `side` (m/s); the bottom platen stands still.
+    #[inline]
     pub fn velocity_m_s(&self, side: PlatenSide) -> Vector3<f64> {
         match side {
             PlatenSide::Bottom => Vector3::zeros(),

@@ -973,29 +973,11 @@ impl World {
             for (k, out) in out.iter_mut().enumerate() {
                 let i = pl.candidates[start + k] as usize;
                 let pair = platen_contact_pair(p, mat, params, i);
-                let (r, z) = (p.radius_m[i], p.position_m[i].z);
-                for side in PlatenSide::BOTH {
-                    let o = &mut out.sides[side as usize];
-                    *o = PlatenSideForce {
-                        overlap_m: planes.overlap_m(side, z, r),
-                        ..PlatenSideForce::default()
-                    };
-                    if o.overlap_m > 0.0 {
-                        o.history_m = pl.history_m(side)[i];
-                        let (f, torque) = platen_contact_load(
-                            p,
-                            &pair,
-                            &planes,
-                            side,
-                            i,
-                            o.overlap_m,
-                            &mut o.history_m,
-                            h,
-                        );
-                        o.force_n = f.force_on_2_n;
-                        o.torque_n_m = torque;
-                    }
-                }
+                // Each side a constant at its call (the matches on it fold away).
+                let (b, t) = (PlatenSide::Bottom, PlatenSide::Top);
+                let [ob, ot] = &mut out.sides;
+                platen_side_force(ob, p, &pair, &planes, b, i, pl.history_m(b), h);
+                platen_side_force(ot, p, &pair, &planes, t, i, pl.history_m(t), h);
             }
         };
         let out = &mut self.platen_contacts;
@@ -1022,7 +1004,7 @@ impl World {
         for (k, c) in self.platen_contacts.iter().enumerate() {
             let i = pl.candidates[k] as usize;
             let r = p.radius_m[i];
-            let [ob, ot] = c.sides.map(|s| s.overlap_m);
+            let (ob, ot) = (c.sides[0].overlap_m, c.sides[1].overlap_m);
             if large.is_none() && ob.max(ot) > limit * r {
                 large = Some(if ob > ot {
                     ("bottom", i, ob, r)
@@ -1030,19 +1012,10 @@ impl World {
                     ("top", i, ot, r)
                 });
             }
-            for side in PlatenSide::BOTH {
-                let s = &c.sides[side as usize];
-                let history = &mut pl.history_m_mut(side)[i];
-                // Histories are reset when a contact ends (written only if non-zero).
-                if s.overlap_m > 0.0 {
-                    p.force_n[i] += s.force_n;
-                    p.torque_n_m[i] += s.torque_n_m;
-                    reaction[side as usize] += side.normal().z * s.force_n.z;
-                    *history = s.history_m;
-                } else if *history != Vector3::zeros() {
-                    *history = Vector3::zeros();
-                }
-            }
+            let [rb, rt] = &mut reaction;
+            let (b, t) = (PlatenSide::Bottom, PlatenSide::Top);
+            add_platen_side(p, &mut pl.history_m_mut(b)[i], rb, &c.sides[0], b, i);
+            add_platen_side(p, &mut pl.history_m_mut(t)[i], rt, &c.sides[1], t, i);
         }
         let [bottom, top] = reaction;
         self.platens.top_reaction_n = top;
@@ -1500,6 +1473,7 @@ struct PlatenSideForce {
 /// `history` (m) is advanced over `h` (s). One evaluation for the force loop and the
 /// reports.
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 fn platen_contact_load(
     p: &Particles,
     pair: &ContactPair,
@@ -1525,6 +1499,56 @@ fn platen_contact_load(
     );
     let torque = (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
     (f, torque)
+}
+
+/// Sets `o` to the contact of candidate particle i with the platen on `side`
+/// ([`platen_contact_load`] where they overlap), starting from its tangential history
+/// `history_m[i]` (m).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn platen_side_force(
+    o: &mut PlatenSideForce,
+    p: &Particles,
+    pair: &ContactPair,
+    planes: &PlatenPlanes,
+    side: PlatenSide,
+    i: usize,
+    history_m: &[Vector3<f64>],
+    h: f64,
+) {
+    *o = PlatenSideForce {
+        overlap_m: planes.overlap_m(side, p.position_m[i].z, p.radius_m[i]),
+        ..PlatenSideForce::default()
+    };
+    if o.overlap_m > 0.0 {
+        o.history_m = history_m[i];
+        let (f, torque) =
+            platen_contact_load(p, pair, planes, side, i, o.overlap_m, &mut o.history_m, h);
+        o.force_n = f.force_on_2_n;
+        o.torque_n_m = torque;
+    }
+}
+
+/// Adds the platen contact `s` on `side` to particle i and its platen's `reaction` (N,
+/// positive in compression: the force along the platen's normal), and keeps its tangential
+/// `history` (reset when the contact has ended, written only if non-zero).
+#[inline(always)]
+fn add_platen_side(
+    p: &mut Particles,
+    history: &mut Vector3<f64>,
+    reaction: &mut f64,
+    s: &PlatenSideForce,
+    side: PlatenSide,
+    i: usize,
+) {
+    if s.overlap_m > 0.0 {
+        p.force_n[i] += s.force_n;
+        p.torque_n_m[i] += s.torque_n_m;
+        *reaction += side.normal().z * s.force_n.z;
+        *history = s.history_m;
+    } else if *history != Vector3::zeros() {
+        *history = Vector3::zeros();
+    }
 }
 
 /// Neighbour pairs per parallel work item of the contact loop; below twice this it runs on
