@@ -1,7 +1,9 @@
 //! The bond kernel: TBBM bond forces of all bonds per time step, in lanes of 4 or 8 bonds.
 //!
 //! Owns: a derived cache of the bonds ([`BondKernel`]): the hot per-bond constants in blocks
-//! of [`BLOCK`] bonds (structure of arrays inside a block), and a fixed bond adjacency per
+//! of [`BLOCK`] bonds (structure of arrays inside a block; 80 bytes per bond), the constants
+//! that bonds share bit for bit stored once (the attached frame at j where it is the frame
+//! at i, the failure constants where all bonds have the same), and a fixed bond adjacency per
 //! particle (CSR) for the parallel force sums. The canonical bond data stay in
 //! [`Bonds`]; the cache is not state (not serialised) and is rebuilt from them when the bond
 //! or particle count differs (a new or deserialised world).
@@ -84,13 +86,14 @@ impl KernelPath {
 }
 
 /// Hot constants of [`BLOCK`] bonds; lanes past the last bond repeat it (never used).
+/// What many bonds share bit for bit is kept apart ([`BondKernel`]'s `attach_j` and
+/// `failure`), so that the step streams 80 bytes per bond, not 168.
 #[derive(Debug, Clone, Copy, Default)]
 struct BondBlock {
     i: [u32; BLOCK],
     j: [u32; BLOCK],
-    /// Attached frames at i and j: w, i, j, k.
+    /// Attached frame at i (and at j where the kernel keeps no `attach_j`): w, i, j, k.
     attach_i: [[f64; BLOCK]; 4],
-    attach_j: [[f64; BLOCK]; 4],
     /// Undeformed length L (m).
     length_m: [f64; BLOCK],
     /// E A / L (N/m).
@@ -101,6 +104,11 @@ struct BondBlock {
     bending_diag_n_m_rad: [f64; BLOCK],
     /// (2 - Phi) E I / ((1 + Phi) L) (N m/rad).
     bending_off_n_m_rad: [f64; BLOCK],
+}
+
+/// The constants of the failure test of [`BLOCK`] bonds (lanes as in [`BondBlock`]).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+struct FailureBlock {
     /// 1 / A (1/m^2): axial stress per axial force.
     inv_area_m2: [f64; BLOCK],
     /// (r_b / I)^2 (1/m^6): squared bending stress per squared bending moment.
@@ -121,6 +129,14 @@ pub struct BondKernel {
     n_bonds: usize,
     n_particles: usize,
     blocks: Vec<BondBlock>,
+    /// Attached frames at j, one entry per block; empty when every bond's frame at j is its
+    /// frame at i bit for bit (as [`super::World::new`] makes them: the particles start
+    /// unrotated), and the kernel reads `attach_i` for both ends.
+    attach_j: Vec<[[f64; BLOCK]; 4]>,
+    /// Failure constants, one entry per block; a single entry used by every block when all
+    /// bonds share them bit for bit (one section and no strength scatter,
+    /// `bond_strength_cov` = 0): it then stays in L1 instead of streaming 56 bytes per bond.
+    failure: Vec<FailureBlock>,
     /// CSR adjacency: the entries of particle p are `entries[offsets[p]..offsets[p + 1]]`,
     /// each `2 k + end` (bond k, end 0 = i, 1 = j), in increasing bond order.
     offsets: Vec<u32>,
@@ -158,8 +174,22 @@ impl BondKernel {
 
     fn build(b: &Bonds, n_particles: usize) -> Self {
         let n = b.len();
-        let mut blocks = vec![BondBlock::default(); n.div_ceil(BLOCK)];
-        for (bi, blk) in blocks.iter_mut().enumerate() {
+        let n_blocks = n.div_ceil(BLOCK);
+        let mut blocks = vec![BondBlock::default(); n_blocks];
+        let mut attach_j = vec![[[0.0; BLOCK]; 4]; n_blocks];
+        let mut failure = vec![FailureBlock::default(); n_blocks];
+        let rows = |dst: &mut [[f64; BLOCK]; 4], lane: usize, q: &UnitQuaternion<f64>| {
+            let q = q.quaternion();
+            dst[0][lane] = q.w;
+            dst[1][lane] = q.i;
+            dst[2][lane] = q.j;
+            dst[3][lane] = q.k;
+        };
+        for (bi, (blk, (aj, fb))) in blocks
+            .iter_mut()
+            .zip(attach_j.iter_mut().zip(failure.iter_mut()))
+            .enumerate()
+        {
             for lane in 0..BLOCK {
                 // Lanes past the end repeat the last bond.
                 let k = (bi * BLOCK + lane).min(n - 1);
@@ -167,16 +197,8 @@ impl BondKernel {
                 let c = &b.coefficients[k];
                 blk.i[lane] = b.ends[k].0;
                 blk.j[lane] = b.ends[k].1;
-                for (dst, q) in [
-                    (&mut blk.attach_i, &b.attach_i[k]),
-                    (&mut blk.attach_j, &b.attach_j[k]),
-                ] {
-                    let q = q.quaternion();
-                    dst[0][lane] = q.w;
-                    dst[1][lane] = q.i;
-                    dst[2][lane] = q.j;
-                    dst[3][lane] = q.k;
-                }
+                rows(&mut blk.attach_i, lane, &b.attach_i[k]);
+                rows(aj, lane, &b.attach_j[k]);
                 blk.length_m[lane] = s.length_m;
                 blk.axial_n_m[lane] = c.axial_n_m;
                 blk.torsion_n_m_rad[lane] = c.torsion_n_m_rad;
@@ -185,14 +207,43 @@ impl BondKernel {
                 // SPEC.md section 2 stresses: F_x/A, r_b |M_b| / I, |M_x| r_b / (2 I),
                 // 4 |F_s| / (3 A).
                 let (r, a, i) = (s.radius_m, s.area_m2(), s.inertia_m4());
-                blk.inv_area_m2[lane] = 1.0 / a;
-                blk.bending_stress_sq[lane] = (r / i) * (r / i);
-                blk.torsion_stress_m3[lane] = r / (2.0 * i);
-                blk.shear_stress_sq[lane] = (4.0 / (3.0 * a)) * (4.0 / (3.0 * a));
-                blk.compressive_pa[lane] = b.compressive_strength_pa[k];
-                blk.tensile_pa[lane] = b.tensile_strength_pa[k];
-                blk.shear_pa[lane] = b.shear_strength_pa[k];
+                fb.inv_area_m2[lane] = 1.0 / a;
+                fb.bending_stress_sq[lane] = (r / i) * (r / i);
+                fb.torsion_stress_m3[lane] = r / (2.0 * i);
+                fb.shear_stress_sq[lane] = (4.0 / (3.0 * a)) * (4.0 / (3.0 * a));
+                fb.compressive_pa[lane] = b.compressive_strength_pa[k];
+                fb.tensile_pa[lane] = b.tensile_strength_pa[k];
+                fb.shear_pa[lane] = b.shear_strength_pa[k];
             }
+        }
+        // Shared bit for bit (compared as bits: -0.0 is not 0.0, NaN is itself): keep one.
+        let same = |x: &[[f64; BLOCK]], y: &[[f64; BLOCK]]| {
+            x.iter()
+                .flatten()
+                .zip(y.iter().flatten())
+                .all(|(a, b)| a.to_bits() == b.to_bits())
+        };
+        if blocks
+            .iter()
+            .zip(&attach_j)
+            .all(|(blk, aj)| same(&blk.attach_i, aj))
+        {
+            attach_j = Vec::new();
+        }
+        let rows_of = |f: &FailureBlock| {
+            [
+                f.inv_area_m2,
+                f.bending_stress_sq,
+                f.torsion_stress_m3,
+                f.shear_stress_sq,
+                f.compressive_pa,
+                f.tensile_pa,
+                f.shear_pa,
+            ]
+        };
+        let first = rows_of(&failure[0]);
+        if failure.iter().all(|f| same(&rows_of(f), &first)) {
+            failure.truncate(1);
         }
         // CSR by counting sort over the bonds in order: each particle's list is in bond order.
         let mut offsets = vec![0u32; n_particles + 1];
@@ -216,6 +267,8 @@ impl BondKernel {
             n_bonds: n,
             n_particles,
             blocks,
+            attach_j,
+            failure,
             offsets,
             entries,
             actions: Vec::new(),
@@ -241,6 +294,8 @@ impl BondKernel {
         let state = State {
             position_m,
             orientation,
+            attach_j: &self.attach_j,
+            failure: &self.failure,
         };
         let intact = &mut bonds.intact;
         // One thread: the serial sums (the same bits as the parallel gather, without its
@@ -250,7 +305,7 @@ impl BondKernel {
                 force_n,
                 torque_n_m,
             };
-            run_path(path, &self.blocks, &state, intact, &mut sink);
+            run_path(path, &self.blocks, 0, &state, intact, &mut sink);
             return;
         }
         self.actions.resize(self.n_bonds, [0.0; 9]);
@@ -259,9 +314,10 @@ impl BondKernel {
             .par_chunks(per_chunk)
             .zip(intact.par_chunks_mut(CHUNK_BONDS))
             .zip(self.actions.par_chunks_mut(CHUNK_BONDS))
-            .for_each(|((blocks, intact), actions)| {
+            .enumerate()
+            .for_each(|(c, ((blocks, intact), actions))| {
                 let mut sink = Store { actions };
-                run_path(path, blocks, &state, intact, &mut sink);
+                run_path(path, blocks, c * per_chunk, &state, intact, &mut sink);
             });
         let intact = &bonds.intact;
         let (offsets, entries, actions) = (&self.offsets, &self.entries, &self.actions);
@@ -299,10 +355,15 @@ fn detected() -> KernelPath {
     *PATH.get_or_init(KernelPath::detect)
 }
 
-/// The particle state the bonds read.
+/// What the bonds read besides their blocks: the particle state and the kernel's shared
+/// constants.
 struct State<'a> {
     position_m: &'a [Vector3<f64>],
     orientation: &'a [UnitQuaternion<f64>],
+    /// [`BondKernel`]'s `attach_j` (empty: the frames at i serve both ends).
+    attach_j: &'a [[[f64; BLOCK]; 4]],
+    /// [`BondKernel`]'s `failure` (one entry: shared by all blocks).
+    failure: &'a [FailureBlock],
 }
 
 /// Where a bond's loads go.
@@ -341,31 +402,45 @@ impl Sink for Store<'_> {
     }
 }
 
-/// Runs `blocks` on `path`; `intact` holds exactly their bonds' flags.
+/// Runs `blocks` (the kernel's blocks from number `first` on) on `path`; `intact` holds
+/// exactly their bonds' flags.
 fn run_path<S: Sink>(
     path: KernelPath,
     blocks: &[BondBlock],
+    first: usize,
     state: &State,
     intact: &mut [bool],
     sink: &mut S,
 ) {
     match path {
-        KernelPath::Baseline => run::<4, S>(blocks, state, intact, sink),
-        KernelPath::Avx2 => run_avx2(blocks, state, intact, sink),
-        KernelPath::Avx512 => run_avx512(blocks, state, intact, sink),
+        KernelPath::Baseline => run::<4, S>(blocks, first, state, intact, sink),
+        KernelPath::Avx2 => run_avx2(blocks, first, state, intact, sink),
+        KernelPath::Avx512 => run_avx512(blocks, first, state, intact, sink),
     }
 }
 
 /// The kernel compiled for AVX2 (the baseline clone where the CPU lacks it).
 #[multiversion(targets("x86_64+avx2+avx"))]
-fn run_avx2<S: Sink>(blocks: &[BondBlock], state: &State, intact: &mut [bool], sink: &mut S) {
-    run::<4, S>(blocks, state, intact, sink)
+fn run_avx2<S: Sink>(
+    blocks: &[BondBlock],
+    first: usize,
+    state: &State,
+    intact: &mut [bool],
+    sink: &mut S,
+) {
+    run::<4, S>(blocks, first, state, intact, sink)
 }
 
 /// The kernel compiled for AVX-512 (the baseline clone where the CPU lacks it).
 #[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl+avx2+avx"))]
-fn run_avx512<S: Sink>(blocks: &[BondBlock], state: &State, intact: &mut [bool], sink: &mut S) {
-    run::<8, S>(blocks, state, intact, sink)
+fn run_avx512<S: Sink>(
+    blocks: &[BondBlock],
+    first: usize,
+    state: &State,
+    intact: &mut [bool],
+    sink: &mut S,
+) {
+    run::<8, S>(blocks, first, state, intact, sink)
 }
 
 /// Lane `off..off + N` of a block row.
@@ -386,16 +461,22 @@ fn ldq<const N: usize>(rows: &[[f64; BLOCK]; 4], off: usize) -> QuatL<F64x<N>> {
     }
 }
 
-/// All bonds of `blocks` in lanes of `N`, in bond order.
+/// All bonds of `blocks` (the kernel's blocks from number `first` on) in lanes of `N`, in
+/// bond order.
 #[inline(always)]
 fn run<const N: usize, S: Sink>(
     blocks: &[BondBlock],
+    first: usize,
     state: &State,
     intact: &mut [bool],
     sink: &mut S,
 ) {
     let n = intact.len();
+    let last_failure = state.failure.len() - 1;
     for (bi, blk) in blocks.iter().enumerate() {
+        // The block's shared constants: its own entries, or the one entry all blocks use.
+        let attach_j = state.attach_j.get(first + bi).unwrap_or(&blk.attach_i);
+        let failure = &state.failure[(first + bi).min(last_failure)];
         for off in (0..BLOCK).step_by(N) {
             let base = bi * BLOCK + off;
             if base >= n {
@@ -414,7 +495,7 @@ fn run<const N: usize, S: Sink>(
             // The lane outputs go through memory, lane-major: stores of whole lanes are what
             // makes LLVM's SLP vectoriser build the law in vector registers (extracting the
             // lanes one by one for the sums instead makes it pack across components).
-            let (a, fails) = lanes::<N>(blk, off, state, active);
+            let (a, fails) = lanes::<N>(blk, attach_j, failure, off, state, active);
             let mut out = LaneOut {
                 a: [
                     a.force_on_j_n.x.0,
@@ -470,6 +551,8 @@ impl<const N: usize> MaskX<N> {
 #[inline(always)]
 fn lanes<const N: usize>(
     blk: &BondBlock,
+    attach_j: &[[f64; BLOCK]; 4],
+    failure: &FailureBlock,
     off: usize,
     state: &State,
     active: MaskX<N>,
@@ -507,7 +590,7 @@ fn lanes<const N: usize>(
         q_i: quat(&q[0]),
         q_j: quat(&q[1]),
         attach_i: ldq(&blk.attach_i, off),
-        attach_j: ldq(&blk.attach_j, off),
+        attach_j: ldq(attach_j, off),
         length_m: ld(&blk.length_m, off),
     };
     let d = deformation_l(&input, active);
@@ -518,7 +601,7 @@ fn lanes<const N: usize>(
         bending_off_n_m_rad: ld(&blk.bending_off_n_m_rad, off),
     };
     let loads = local_loads_l(&c, &d);
-    let fails = fails_l(&loads, blk, off);
+    let fails = fails_l(&loads, failure, off);
     (action_l(&loads, &d.frame), fails)
 }
 
@@ -527,7 +610,7 @@ fn lanes<const N: usize>(
 /// (|M_b| the larger end moment), alike for sigma_C = r_b |M_b|/I - F_x/A > S_C and
 /// tau = |M_x| r_b/(2 I) + 4 |F_s|/(3 A) > S_tau.
 #[inline(always)]
-fn fails_l<const N: usize>(l: &LoadsL<F64x<N>>, blk: &BondBlock, off: usize) -> MaskX<N> {
+fn fails_l<const N: usize>(l: &LoadsL<F64x<N>>, blk: &FailureBlock, off: usize) -> MaskX<N> {
     let zero = F64x::<N>::splat(0.0);
     let axial = l.axial_n * ld(&blk.inv_area_m2, off);
     let sq = |v: [F64x<N>; 2]| v[0] * v[0] + v[1] * v[1];
@@ -722,6 +805,68 @@ mod tests {
         });
     }
 
+    /// Bonds whose attached frames at i and j differ and whose strengths differ from bond
+    /// to bond (the kernel then keeps the frames at j and the failure constants per block
+    /// instead of once) give the bits of the scalar law, serially (the sphere) and in the
+    /// parallel chunks (the 6-cell block on 2 threads). Catches: the frame at i used for
+    /// both ends, a block's shared constants taken from another block (e.g. a chunk's
+    /// local block number instead of the kernel's).
+    #[test]
+    fn unshared_frames_and_strengths_give_the_scalar_bits() {
+        let params = Params::default();
+        let sphere = spherical_random(params.particle_radius_m, 1).unwrap();
+        let block = diamond_block(6, 4.25e-3, params.particle_radius_m);
+        for (s, threads) in [(sphere, 1), (block, 2)] {
+            let world = World::new(&params, &s).unwrap();
+            let (mut bonds, p) = disturbed(&world, 5);
+            let (_, mild) = disturbed_by(&world, 5, 0.01);
+            for k in 0..bonds.len() {
+                if k % 3 == 1 {
+                    let turn = UnitQuaternion::from_scaled_axis(Vector3::new(1e-3, -2e-3, 5e-4));
+                    bonds.attach_j[k] = bonds.attach_i[k] * turn;
+                }
+                if k % 5 == 2 {
+                    bonds.tensile_strength_pa[k] *= 0.5;
+                    bonds.shear_strength_pa[k] *= 2.0;
+                }
+            }
+            let kernel = BondKernel::build(&bonds, p.len());
+            assert_eq!(kernel.attach_j.len(), kernel.blocks.len());
+            assert_eq!(kernel.failure.len(), kernel.blocks.len());
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let paths = if threads == 1 {
+                    KernelPath::supported()
+                } else {
+                    vec![KernelPath::detect()]
+                };
+                for path in paths {
+                    let (failed, intact) = compare(&bonds, &mild, &p, path);
+                    assert!(
+                        failed > 0 && intact > 100,
+                        "{failed} failed, {intact} intact"
+                    );
+                }
+            });
+        }
+    }
+
+    /// The built worlds' bonds share their frames at j and their failure constants: the
+    /// kernel keeps them once (80 bytes per bond streamed, not 168).
+    #[test]
+    fn built_worlds_share_frames_and_failure_constants() {
+        let params = Params::default();
+        let s = diamond_block(6, 4.25e-3, params.particle_radius_m);
+        let world = World::new(&params, &s).unwrap();
+        let kernel = BondKernel::build(world.bonds(), world.particles().len());
+        assert!(kernel.attach_j.is_empty());
+        assert_eq!(kernel.failure.len(), 1);
+        assert_eq!(std::mem::size_of::<BondBlock>(), 80 * BLOCK);
+    }
+
     /// The squared failure test of the kernel decides as [`fails`] on the stresses of
     /// [`LocalLoads::stresses`], for random loads around the strengths (each criterion alone
     /// and all together), except within 1e-9 of a strength (where the two roundings may
@@ -750,7 +895,7 @@ mod tests {
             intact: vec![true; n],
         };
         let kernel = BondKernel::build(&bonds, 2);
-        let blk = &kernel.blocks[0];
+        let blk = &kernel.failure[0];
         let (a, i) = (section.area_m2(), section.inertia_m4());
         let r = section.radius_m;
         // Load scales at which each stress reaches its strength alone.
