@@ -61,6 +61,10 @@ pub struct Particles {
     /// 1 for free particles, 0 for held ones: the factor of the drift; derived.
     #[serde(skip)]
     mobility: Vec<f64>,
+    /// The particles held by a platen, in increasing order (the step visits only these to
+    /// move them with the platens and to sum the reactions); derived.
+    #[serde(skip)]
+    pub(super) held: Vec<u32>,
 }
 
 /// Particles per parallel work item of the integrator; below twice this it runs on one
@@ -111,6 +115,7 @@ impl Particles {
             inv_mass_per_kg: Vec::new(),
             inv_inertia_per_kg_m2: Vec::new(),
             mobility: Vec::new(),
+            held: Vec::new(),
         };
         particles.refresh_motion_factors();
         particles
@@ -127,8 +132,9 @@ impl Particles {
     }
 
     /// Recomputes the integrator's per-particle factors from the masses, inertias and
-    /// constraints: 1/m, 1/I and the mobility (1 free, 0 held). Call after changing any of
-    /// them; [`super::World`] does so at the start of every `advance`.
+    /// constraints: 1/m, 1/I, the mobility (1 free, 0 held) and the list of held particles.
+    /// Call after changing any of them; [`super::World`] does so at the start of every
+    /// `advance` and before every force evaluation outside it.
     pub fn refresh_motion_factors(&mut self) {
         let free = |c: &Constraint| *c == Constraint::Free;
         self.inv_mass_per_kg = (self.mass_kg.iter().zip(&self.constraint))
@@ -141,6 +147,9 @@ impl Particles {
             .constraint
             .iter()
             .map(|c| if free(c) { 1.0 } else { 0.0 })
+            .collect();
+        self.held = (0..self.len() as u32)
+            .filter(|&i| !free(&self.constraint[i as usize]))
             .collect();
     }
 

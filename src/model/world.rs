@@ -700,7 +700,8 @@ impl World {
         self.platens.displacement_m = u_m;
         self.platens.velocity_m_s = v_m_s;
         let p = &mut self.particles;
-        for i in 0..p.len() {
+        for k in 0..p.held.len() {
+            let i = p.held[k] as usize;
             if p.constraint[i] == Constraint::TopPlaten {
                 p.position_m[i] = p.initial_position_m[i] - Vector3::z() * u_m;
                 p.velocity_m_s[i] = -Vector3::z() * v_m_s;
@@ -718,7 +719,10 @@ impl World {
     }
 
     /// Forces and torques at the current positions; `h` advances the tangential histories.
+    /// Outside a step: the constraints may have changed, so the list of held particles is
+    /// refreshed first.
     fn compute_forces(&mut self, h: f64) {
+        self.particles.refresh_motion_factors();
         self.compute_forces_marked(h, &mut |_| {});
     }
 
@@ -775,8 +779,9 @@ impl World {
                 p.torque_n_m[i] -= p.angular_velocity_rad_s[i] * (damping * inertia);
             }
         }
-        // Reactions of particles held by the platens.
-        for i in 0..p.len() {
+        // Reactions of particles held by the platens, in increasing order.
+        for &i in &p.held {
+            let i = i as usize;
             match p.constraint[i] {
                 Constraint::TopPlaten => self.platens.top_reaction_n += p.force_n[i].z,
                 Constraint::BottomPlaten => self.platens.bottom_reaction_n -= p.force_n[i].z,
