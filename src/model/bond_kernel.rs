@@ -241,9 +241,11 @@ impl BondKernel {
                 f.shear_pa,
             ]
         };
-        let first = rows_of(&failure[0]);
-        if failure.iter().all(|f| same(&rows_of(f), &first)) {
-            failure.truncate(1);
+        // (A world without bonds has no block at all.)
+        if let Some(first) = failure.first().map(rows_of) {
+            if failure.iter().all(|f| same(&rows_of(f), &first)) {
+                failure.truncate(1);
+            }
         }
         // CSR by counting sort over the bonds in order: each particle's list is in bond order.
         let mut offsets = vec![0u32; n_particles + 1];
