@@ -514,6 +514,37 @@ fn bench_quasi_static_ramp() {
     }
 }
 
+/// The quasi-static half of [`bench_quasi_static_ramp`] alone, for a profiler: 0 -> 1 mm in
+/// 500 calls on the structure named by `QS_STRUCTURE` (default `cubic_tetrahedral`), e.g.
+/// `valgrind --tool=callgrind target/release/deps/quasi_static-HASH --ignored
+/// --exact quasi_static_ramp_only`. Prints the counters (no assertion).
+#[test]
+#[ignore]
+fn quasi_static_ramp_only() {
+    let name = std::env::var("QS_STRUCTURE").unwrap_or_else(|_| "cubic_tetrahedral".into());
+    let params = Params {
+        seed: 1,
+        ..Params::default()
+    };
+    let s = StructureKind::parse(&name, None)
+        .unwrap()
+        .build(&params)
+        .unwrap();
+    let mut w = World::new(&params, &s).unwrap();
+    let (mut newton, mut fact, mut evals) = (0, 0, 0);
+    for k in 1..=500 {
+        let r = converged(w.equilibrate(1e-3 * k as f64 / 500.0, 1e-3).unwrap());
+        newton += r.newton_iterations;
+        fact += r.factorizations;
+        evals += r.residual_evaluations;
+    }
+    println!(
+        "{name}: F(1 mm) = {:.6} N; {newton} Newton iterations, {evals} residual evaluations, \
+         {fact} factorisations in 500 calls",
+        w.observables().reaction_force_n
+    );
+}
+
 /// Singular case: a free particle held by nothing (no bond, no contact: here one floating
 /// beside a compressed doublet, with an external force on it that nothing balances) keeps
 /// its position and orientation, and the rest still reaches its equilibrium (the doublet's

@@ -26,9 +26,13 @@
 //! VTK frame list, the bond tables done) is part of the FMU state, so a restored state
 //! continues the series from where it was saved.
 //!
-//! Threads: every call runs inside the instance's own thread pool ([`InstancePool`], `threads`
-//! workers, 0 = one per core), so that nothing runs in rayon's process-wide pool; the pool
-//! is not state, and dropping the instance (`fmi2FreeInstance`) joins its threads.
+//! Threads: every call that can reach the model's parallel code runs inside the instance's
+//! own thread pool ([`InstancePool`], `threads` workers, 0 = one per core), so that nothing
+//! runs in rayon's process-wide pool; the pool is not state, and dropping the instance
+//! (`fmi2FreeInstance`) joins its threads. The variable getters and setters run on the
+//! caller's thread instead ([`runs_on_caller`]): they only copy values and read the world's
+//! observables (sequential code), and the hand-off to a pool thread and back (about 15 us
+//! per call, measured on the cube's quasi-static run) would cost more than they do.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -189,6 +193,19 @@ pub struct Instance {
     pub(super) quasi_static_stats: QuasiStaticStats,
 }
 
+/// Whether a call of `f` in `state` runs on the caller's thread rather than in the pool
+/// (module docs, "Threads"): the variable getters and setters, which never reach the model's
+/// parallel code (rayon), except the getters in initialization mode, which may build the
+/// world (`Instance::ensure_world`).
+fn runs_on_caller(f: FmiFunction, state: State) -> bool {
+    use FmiFunction::*;
+    match f {
+        SetReal | SetInteger | SetBoolean | SetString => true,
+        GetReal | GetInteger | GetBoolean | GetString => state != State::InitializationMode,
+        _ => false,
+    }
+}
+
 impl Instance {
     /// The instance right after `fmi2Instantiate`. `resource_dir` is the decoded
     /// `fmuResourceLocation` (relative structure file paths are resolved against it).
@@ -315,9 +332,13 @@ impl Instance {
         f: FmiFunction,
         body: impl FnOnce(&mut Self) -> FmiResult<T> + Send,
     ) -> FmiResult<T> {
-        let mut result = match self.pool_for_call() {
-            Ok(pool) => pool.install(|| self.check_call(f).and_then(|()| body(self))),
-            Err(e) => Err(e),
+        let mut result = if runs_on_caller(f, self.model.state) {
+            self.check_call(f).and_then(|()| body(self))
+        } else {
+            match self.pool_for_call() {
+                Ok(pool) => pool.install(|| self.check_call(f).and_then(|()| body(self))),
+                Err(e) => Err(e),
+            }
         };
         if let Err(e) = &mut result {
             e.logged = true;
@@ -1063,9 +1084,14 @@ mod tests {
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         assert_eq!(i.pool_threads(), per_core);
         i.set_integer(&[vr("threads")], &[3]).unwrap();
-        // Rebuilt between calls, before the next one runs.
+        // The setters run on the caller's thread: the pool is still the old one.
         i.set_string(&[vr("structure")], &["doublet".to_string()])
             .unwrap();
+        assert_eq!(i.pool_threads(), per_core);
+        // Rebuilt between calls, before the next pooled one runs (a getter in
+        // initialization mode may build the world: pooled).
+        let mut f = [0.0];
+        i.get_real(&[vr("reaction_force")], &mut f).unwrap();
         assert_eq!(i.pool_threads(), 3);
         let mut n = [0];
         i.get_integer(&[vr("threads")], &mut n).unwrap();
