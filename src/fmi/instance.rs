@@ -191,6 +191,11 @@ pub struct Instance {
     pub(super) pool: Option<Arc<InstancePool>>,
     /// Counters of the quasi-static solver (not state, see [`QuasiStaticStats`]).
     pub(super) quasi_static_stats: QuasiStaticStats,
+    /// The world's observables as the output getters last computed them (not state): kept
+    /// while only variable getters are called, dropped by every other call (any call that
+    /// can change the world), so a host that reads the Real and the Integer outputs after
+    /// each step computes them once (a pass over every bond).
+    pub(super) outputs_cache: Option<crate::model::Observables>,
 }
 
 /// Whether a call of `f` in `state` runs on the caller's thread rather than in the pool
@@ -219,6 +224,7 @@ impl Instance {
             fmu_states: BTreeMap::new(),
             pool: None,
             quasi_static_stats: QuasiStaticStats::default(),
+            outputs_cache: None,
         }
     }
 
@@ -332,6 +338,15 @@ impl Instance {
         f: FmiFunction,
         body: impl FnOnce(&mut Self) -> FmiResult<T> + Send,
     ) -> FmiResult<T> {
+        if !matches!(
+            f,
+            FmiFunction::GetReal
+                | FmiFunction::GetInteger
+                | FmiFunction::GetBoolean
+                | FmiFunction::GetString
+        ) {
+            self.outputs_cache = None;
+        }
         let mut result = if runs_on_caller(f, self.model.state) {
             self.check_call(f).and_then(|()| body(self))
         } else {
@@ -822,6 +837,38 @@ mod tests {
                 .unwrap();
             i.do_step(t, h).unwrap();
         }
+    }
+
+    /// The outputs the getters keep between calls are those of the current world: a step,
+    /// a restored FMU state and a reset each give the new values, and a getter of the
+    /// Integer outputs after one of the Real ones sees the same world.
+    #[test]
+    fn kept_outputs_follow_every_change_of_the_world() {
+        let mut i = initialized("doublet");
+        let force = |i: &mut Instance| {
+            let mut f = [0.0];
+            i.get_real(&[vr("reaction_force")], &mut f).unwrap();
+            f[0]
+        };
+        ramp(&mut i, 20, 1e-4, 2e-3);
+        let saved = i.get_fmu_state(None).unwrap();
+        let f1 = force(&mut i);
+        assert_eq!(force(&mut i), f1, "a getter changes nothing");
+        assert!(f1 > 0.0, "the platen is in contact after 4 um: {f1}");
+        // A step changes the world; the force must follow (it grows under compression).
+        ramp(&mut i, 1, 1e-4, 2e-3);
+        let f2 = force(&mut i);
+        assert!(f2 > f1, "after a step: {f2} vs {f1}");
+        let mut n = [0];
+        i.get_integer(&[vr("intact_bonds")], &mut n).unwrap();
+        assert_eq!(n[0], 1, "the doublet's one bond");
+        // Restoring the saved state gives the saved outputs back.
+        i.set_fmu_state(saved).unwrap();
+        assert_eq!(force(&mut i), f1);
+        // A reset goes back to the unloaded world: the platen just touches, no force.
+        i.reset().unwrap();
+        i.enter_initialization_mode().unwrap();
+        assert_eq!(force(&mut i), 0.0);
     }
 
     #[test]

@@ -79,12 +79,17 @@ impl Instance {
                 ))
             })?;
         }
-        Ok(self
+        if let Some(o) = self.outputs_cache {
+            return Ok(o);
+        }
+        let o = self
             .model
             .world
             .as_ref()
             .map(World::observables)
-            .unwrap_or_default())
+            .unwrap_or_default();
+        self.outputs_cache = Some(o);
+        Ok(o)
     }
 
     /// `fmi2GetReal`.
