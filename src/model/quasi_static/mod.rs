@@ -2,7 +2,10 @@
 //! top platen position, with the very force laws of the explicit solver (issue 11).
 //!
 //! Owns: the Newton-Raphson iteration over the 6 degrees of freedom of every free particle,
-//! its consistent tangent, the sparse LU (faer) with its reusable symbolic factorisation,
+//! its consistent tangent, its factorisation (up to `block_lu::MAX_BLOCKS` free particles a
+//! block LU in the 6x6 blocks of the particles, module `block_lu`; beyond that, or when the
+//! block LU's pivot guard fails, faer's sparse LU, module `sparse`) with its reusable
+//! symbolic part,
 //! automatic sub-increments, and the bisection to the onset of the first bond failure.
 //! Does not integrate in time and never breaks a bond.
 //!
@@ -121,6 +124,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over parallel arrays read clearer
 
+mod block_lu;
 mod dual;
 mod linearize;
 mod secant;
@@ -214,12 +218,63 @@ pub struct QuasiStaticLinearization {
 #[derive(Default)]
 pub struct Cache {
     lu: BlockLu,
+    /// The small-system solver (module `block_lu`) and whether it holds the kept
+    /// factorisation (else `lu` does).
+    small: block_lu::BlockLu,
+    small_active: bool,
     /// The last converged increments, the latest first: per free particle (dx, theta), and
     /// the platen increment (m) of each (for the predictor, at most [`PREDICTOR_POINTS`]).
     increments: std::collections::VecDeque<(Vec<f64>, f64)>,
     last_free: Vec<usize>,
     /// Secant pairs correcting the kept factorisation (module `secant`).
     secant: secant::Secant,
+}
+
+impl Cache {
+    /// Whether a factorisation of `n` unknowns is kept.
+    fn is_factored(&self, n: usize) -> bool {
+        if self.small_active {
+            self.small.is_factored(n)
+        } else {
+            self.lu.is_factored(n)
+        }
+    }
+
+    /// Mean translational diagonal stiffness of the kept factorisation (N/m, 0 before).
+    fn translational_stiffness_n_m(&self) -> f64 {
+        if self.small_active {
+            self.small.translational_stiffness_n_m()
+        } else {
+            self.lu.translational_stiffness_n_m()
+        }
+    }
+
+    /// Factorises the tangent assembled in `lu`: up to `block_lu::MAX_BLOCKS` free
+    /// particles by the block LU, else (or when its guard fails) by `lu` itself.
+    fn factor(&mut self, report: &mut QuasiStaticReport) -> bool {
+        let a = self.lu.assembled();
+        if a.n_blocks <= block_lu::MAX_BLOCKS {
+            let mut symbolic = false;
+            let ok = self.small.factor(&a, &mut symbolic);
+            report.symbolic_factorizations += u32::from(symbolic);
+            if ok {
+                self.small_active = true;
+                return true;
+            }
+        }
+        self.small.invalidate();
+        self.small_active = false;
+        self.lu.factor(report)
+    }
+
+    /// Solves K x = rhs in place with the kept factorisation.
+    fn solve(&mut self, rhs: &mut [f64]) {
+        if self.small_active {
+            self.small.solve(rhs);
+        } else {
+            self.lu.solve(rhs);
+        }
+    }
 }
 
 impl Clone for Cache {
@@ -591,12 +646,12 @@ impl World {
             .collect();
         let inv_w: Vec<f64> = w.iter().map(|v| 1.0 / v).collect();
         let mut fresh = false;
-        let mut need_refactor = !cache.lu.is_factored(n);
+        let mut need_refactor = !cache.is_factored(n);
         let mut last_energy = f64::INFINITY;
         let mut history: Vec<f64> = Vec::with_capacity(MAX_ITERATIONS as usize + 1);
         for it in 0..=MAX_ITERATIONS {
             history.push(e.norm_n);
-            let k_n_m = cache.lu.translational_stiffness_n_m();
+            let k_n_m = cache.translational_stiffness_n_m();
             let floor = floor_n(k_n_m);
             let tol_r = (TOL_RESIDUAL * e.scale_n.max(1e-12)).max(floor);
             let floor_e = if k_n_m > 0.0 {
@@ -627,7 +682,7 @@ impl World {
                     eval_at(self, &du, &mut t, Some(&mut cache.lu));
                     report.tangent_time_s += t0.elapsed().as_secs_f64();
                     let t0 = Instant::now();
-                    let ok = cache.lu.factor(report);
+                    let ok = cache.factor(report);
                     report.factorization_time_s += t0.elapsed().as_secs_f64();
                     report.factorizations += 1;
                     if !ok {
@@ -651,7 +706,7 @@ impl World {
                 }
                 zero_pinned(&e.pinned, &mut step);
                 let t0 = Instant::now();
-                cache.lu.solve(&mut step);
+                cache.solve(&mut step);
                 report.solve_time_s += t0.elapsed().as_secs_f64();
                 if secant_used {
                     cache.secant.correct(&mut step);
@@ -718,7 +773,7 @@ impl World {
         Attempt::NotConverged {
             residual_n: e.norm_n,
             tolerance_n: (TOL_RESIDUAL * e.scale_n.max(1e-12))
-                .max(floor_n(cache.lu.translational_stiffness_n_m())),
+                .max(floor_n(cache.translational_stiffness_n_m())),
         }
     }
 

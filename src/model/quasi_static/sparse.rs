@@ -640,6 +640,17 @@ impl BlockLu {
         self.method_override = method;
     }
 
+    /// The assembled tangent (no regularisation) for the small-system solver (module
+    /// `block_lu`).
+    pub fn assembled(&self) -> super::block_lu::Assembled<'_> {
+        super::block_lu::Assembled {
+            n_blocks: self.n_blocks,
+            keys: &self.keys,
+            blocks: &self.blocks,
+            pinned: &self.pinned,
+        }
+    }
+
     /// The assembled tangent (no regularisation) as a dense row-major n x n matrix.
     pub fn to_dense(&self, out: &mut [f64], n: usize) {
         out.fill(0.0);
