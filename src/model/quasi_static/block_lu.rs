@@ -33,9 +33,14 @@
 
 use super::REGULARISATION;
 
-/// Free particles up to which this solver is used (module docs). Measured on the cube (91),
-/// spherical_random (120) and diamond blocks; see the README's quasi-static section.
-pub const MAX_BLOCKS: usize = 400;
+/// Free particles up to which this solver is used (module docs). Measured on one tangent
+/// each (`tests::block_lu_survey`, loaded machine, load 9-10), numeric factorisation and
+/// one solve, block LU against faer's LU: cube (91 particles) 0.4-0.6 ms / 2.0-2.2 ms and
+/// 10 us / 30-235 us; spherical_random (120) 3.3 ms / 9.2 ms and 37 us / 290 us;
+/// diamond_block_3 (276) 4.8 ms / 15 ms and 58 us / 690 us; diamond_block_4 (617) 30 ms /
+/// 68 ms and 0.51 ms / 2.4 ms. Above this the large-system methods of module `sparse` take
+/// over from 1,000 particles on.
+pub const MAX_BLOCKS: usize = 700;
 /// A pivot at or below this fraction of the mean diagonal stiffness fails the factorisation.
 pub const PIVOT_FLOOR: f64 = 1e-12;
 /// An element growth max|U| / max|A| above this fails the factorisation.
@@ -572,6 +577,67 @@ mod tests {
             }
         }
         y
+    }
+
+    /// Survey (`QS_CELLS`, default 2,3,4 cells per edge of `diamond_block`, and
+    /// spherical_random seed 1): factorisation and solve times of this block LU against
+    /// faer's LU on the same tangent, and the fill. Prints, asserts only that both factorise.
+    #[test]
+    #[ignore = "survey: run with --ignored --nocapture"]
+    fn block_lu_survey() {
+        use std::time::Instant;
+        let params = Params {
+            seed: 1,
+            ..Params::default()
+        };
+        let cells: Vec<usize> = std::env::var("QS_CELLS")
+            .unwrap_or_else(|_| "2,3,4".into())
+            .split(',')
+            .map(|c| c.trim().parse().unwrap())
+            .collect();
+        let mut kinds = vec![
+            StructureKind::CubicTetrahedral,
+            StructureKind::SphericalRandom,
+        ];
+        kinds.extend(cells.into_iter().map(StructureKind::DiamondBlock));
+        for kind in kinds {
+            let s = kind.build(&params).unwrap();
+            let mut w = World::new(&params, &s).unwrap();
+            let (mut sparse, r, _) = assembled(&mut w, 2e-6, 1e-7);
+            let mut block = BlockLu::default();
+            let mut symbolic = false;
+            let time = |f: &mut dyn FnMut()| {
+                let reps = 20;
+                let t0 = Instant::now();
+                for _ in 0..reps {
+                    f();
+                }
+                t0.elapsed().as_secs_f64() / reps as f64
+            };
+            assert!(block.factor(&sparse.assembled(), &mut symbolic));
+            let mut report = QuasiStaticReport::default();
+            assert!(sparse.factor(&mut report));
+            let a = sparse.assembled();
+            let tb = time(&mut || {
+                block.factor(&a, &mut symbolic);
+            });
+            let ts = time(&mut || {
+                sparse.factor(&mut report);
+            });
+            let mut x = r.clone();
+            let sb = time(&mut || block.solve(&mut x));
+            let ss = time(&mut || sparse.solve(&mut x));
+            println!(
+                "{} ({} free particles): factorisation block {:.3} ms / faer {:.3} ms, solve block {:.1} us / faer {:.1} us, {} off-diagonal blocks per factor",
+                s.name,
+                r.len() / 6,
+                1e3 * tb,
+                1e3 * ts,
+                1e6 * sb,
+                1e6 * ss,
+                block.factor_blocks()
+            );
+        }
     }
 
     /// A chain of four particles (blocks 0-1-2-3 and 0-3: a ring, so that eliminating one
