@@ -26,9 +26,13 @@
 //! VTK frame list, the bond tables done) is part of the FMU state, so a restored state
 //! continues the series from where it was saved.
 //!
-//! Threads: every call runs inside the instance's own thread pool ([`InstancePool`], `threads`
-//! workers, 0 = one per core), so that nothing runs in rayon's process-wide pool; the pool
-//! is not state, and dropping the instance (`fmi2FreeInstance`) joins its threads.
+//! Threads: every call that can reach the model's parallel code runs inside the instance's
+//! own thread pool ([`InstancePool`], `threads` workers, 0 = one per core), so that nothing
+//! runs in rayon's process-wide pool; the pool is not state, and dropping the instance
+//! (`fmi2FreeInstance`) joins its threads. The variable getters and setters run on the
+//! caller's thread instead ([`runs_on_caller`]): they only copy values and read the world's
+//! observables (sequential code), and the hand-off to a pool thread and back (about 15 us
+//! per call, measured on the cube's quasi-static run) would cost more than they do.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -187,6 +191,24 @@ pub struct Instance {
     pub(super) pool: Option<Arc<InstancePool>>,
     /// Counters of the quasi-static solver (not state, see [`QuasiStaticStats`]).
     pub(super) quasi_static_stats: QuasiStaticStats,
+    /// The world's observables as the output getters last computed them (not state): kept
+    /// while only variable getters are called, dropped by every other call (any call that
+    /// can change the world), so a host that reads the Real and the Integer outputs after
+    /// each step computes them once (a pass over every bond).
+    pub(super) outputs_cache: Option<crate::model::Observables>,
+}
+
+/// Whether a call of `f` in `state` runs on the caller's thread rather than in the pool
+/// (module docs, "Threads"): the variable getters and setters, which never reach the model's
+/// parallel code (rayon), except the getters in initialization mode, which may build the
+/// world (`Instance::ensure_world`).
+fn runs_on_caller(f: FmiFunction, state: State) -> bool {
+    use FmiFunction::*;
+    match f {
+        SetReal | SetInteger | SetBoolean | SetString => true,
+        GetReal | GetInteger | GetBoolean | GetString => state != State::InitializationMode,
+        _ => false,
+    }
 }
 
 impl Instance {
@@ -202,6 +224,7 @@ impl Instance {
             fmu_states: BTreeMap::new(),
             pool: None,
             quasi_static_stats: QuasiStaticStats::default(),
+            outputs_cache: None,
         }
     }
 
@@ -315,9 +338,22 @@ impl Instance {
         f: FmiFunction,
         body: impl FnOnce(&mut Self) -> FmiResult<T> + Send,
     ) -> FmiResult<T> {
-        let mut result = match self.pool_for_call() {
-            Ok(pool) => pool.install(|| self.check_call(f).and_then(|()| body(self))),
-            Err(e) => Err(e),
+        if !matches!(
+            f,
+            FmiFunction::GetReal
+                | FmiFunction::GetInteger
+                | FmiFunction::GetBoolean
+                | FmiFunction::GetString
+        ) {
+            self.outputs_cache = None;
+        }
+        let mut result = if runs_on_caller(f, self.model.state) {
+            self.check_call(f).and_then(|()| body(self))
+        } else {
+            match self.pool_for_call() {
+                Ok(pool) => pool.install(|| self.check_call(f).and_then(|()| body(self))),
+                Err(e) => Err(e),
+            }
         };
         if let Err(e) = &mut result {
             e.logged = true;
@@ -803,6 +839,38 @@ mod tests {
         }
     }
 
+    /// The outputs the getters keep between calls are those of the current world: a step,
+    /// a restored FMU state and a reset each give the new values, and a getter of the
+    /// Integer outputs after one of the Real ones sees the same world.
+    #[test]
+    fn kept_outputs_follow_every_change_of_the_world() {
+        let mut i = initialized("doublet");
+        let force = |i: &mut Instance| {
+            let mut f = [0.0];
+            i.get_real(&[vr("reaction_force")], &mut f).unwrap();
+            f[0]
+        };
+        ramp(&mut i, 20, 1e-4, 2e-3);
+        let saved = i.get_fmu_state(None).unwrap();
+        let f1 = force(&mut i);
+        assert_eq!(force(&mut i), f1, "a getter changes nothing");
+        assert!(f1 > 0.0, "the platen is in contact after 4 um: {f1}");
+        // A step changes the world; the force must follow (it grows under compression).
+        ramp(&mut i, 1, 1e-4, 2e-3);
+        let f2 = force(&mut i);
+        assert!(f2 > f1, "after a step: {f2} vs {f1}");
+        let mut n = [0];
+        i.get_integer(&[vr("intact_bonds")], &mut n).unwrap();
+        assert_eq!(n[0], 1, "the doublet's one bond");
+        // Restoring the saved state gives the saved outputs back.
+        i.set_fmu_state(saved).unwrap();
+        assert_eq!(force(&mut i), f1);
+        // A reset goes back to the unloaded world: the platen just touches, no force.
+        i.reset().unwrap();
+        i.enter_initialization_mode().unwrap();
+        assert_eq!(force(&mut i), 0.0);
+    }
+
     #[test]
     fn state_machine_table() {
         use FmiFunction::*;
@@ -1063,9 +1131,14 @@ mod tests {
             .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()));
         assert_eq!(i.pool_threads(), per_core);
         i.set_integer(&[vr("threads")], &[3]).unwrap();
-        // Rebuilt between calls, before the next one runs.
+        // The setters run on the caller's thread: the pool is still the old one.
         i.set_string(&[vr("structure")], &["doublet".to_string()])
             .unwrap();
+        assert_eq!(i.pool_threads(), per_core);
+        // Rebuilt between calls, before the next pooled one runs (a getter in
+        // initialization mode may build the world: pooled).
+        let mut f = [0.0];
+        i.get_real(&[vr("reaction_force")], &mut f).unwrap();
         assert_eq!(i.pool_threads(), 3);
         let mut n = [0];
         i.get_integer(&[vr("threads")], &mut n).unwrap();

@@ -2,7 +2,10 @@
 //! top platen position, with the very force laws of the explicit solver (issue 11).
 //!
 //! Owns: the Newton-Raphson iteration over the 6 degrees of freedom of every free particle,
-//! its consistent tangent, the sparse LU (faer) with its reusable symbolic factorisation,
+//! its consistent tangent, its factorisation (up to `block_lu::MAX_BLOCKS` free particles a
+//! block LU in the 6x6 blocks of the particles, module `block_lu`; beyond that, or when the
+//! block LU's pivot guard fails, faer's sparse LU, module `sparse`) with its reusable
+//! symbolic part,
 //! automatic sub-increments, and the bisection to the onset of the first bond failure.
 //! Does not integrate in time and never breaks a bond.
 //!
@@ -66,8 +69,14 @@
 //! factorisations; a corrected step that does not reduce the residual is retried without
 //! the pairs before the tangent is refactorised. The predictor extrapolates the last
 //! [`PREDICTOR_POINTS`] converged increments by the Lagrange polynomial in the platen
-//! displacement (quadratic; higher degrees amplify the round-off of the converged states
-//! and were slower on the cube and spherical_random).
+//! displacement (cubic). When an increment converges on the energy of a correction just
+//! solved for, the increment it keeps is the converged one plus that correction, which is
+//! not evaluated: the committed state is the evaluated one that met the criterion, and the
+//! predictor's point is closer to the equilibrium path, so that the extrapolation amplifies
+//! less of the scatter of the converged states. On the cube (500 steps, callgrind): 1026
+//! residual evaluations and 424 M instructions with the quadratic predictor on converged
+//! states, 919 and 391 M this way; a further solve for every other converged increment
+//! (908 evaluations) and a quartic predictor (961) cost more.
 //! An attempt ends early (fail fast) when the residual is not finite, or when it has not
 //! dropped below [`STAGNATION_RATE`] of its value [`STAGNATION_ITERATIONS`] iterations
 //! earlier.
@@ -121,6 +130,7 @@
 
 #![allow(clippy::needless_range_loop)] // index loops over parallel arrays read clearer
 
+mod block_lu;
 mod dual;
 mod gmres;
 mod linearize;
@@ -216,12 +226,74 @@ pub struct QuasiStaticLinearization {
 #[derive(Default)]
 pub struct Cache {
     lu: BlockLu,
+    /// The small-system solver (module `block_lu`) and whether it holds the kept
+    /// factorisation (else `lu` does).
+    small: block_lu::BlockLu,
+    small_active: bool,
     /// The last converged increments, the latest first: per free particle (dx, theta), and
     /// the platen increment (m) of each (for the predictor, at most [`PREDICTOR_POINTS`]).
     increments: std::collections::VecDeque<(Vec<f64>, f64)>,
     last_free: Vec<usize>,
     /// Secant pairs correcting the kept factorisation (module `secant`).
     secant: secant::Secant,
+}
+
+impl Cache {
+    /// Whether a factorisation of `n` unknowns is kept.
+    fn is_factored(&self, n: usize) -> bool {
+        if self.small_active {
+            self.small.is_factored(n)
+        } else {
+            self.lu.is_factored(n)
+        }
+    }
+
+    /// Mean translational diagonal stiffness of the kept factorisation (N/m, 0 before).
+    fn translational_stiffness_n_m(&self) -> f64 {
+        if self.small_active {
+            self.small.translational_stiffness_n_m()
+        } else {
+            self.lu.translational_stiffness_n_m()
+        }
+    }
+
+    /// Whether Newton should assemble the tangent at every iterate (the large-block
+    /// iterative method of `lu`, [`BlockLu::prefers_current_tangent`]).
+    fn prefers_current_tangent(&self) -> bool {
+        !self.small_active && self.lu.prefers_current_tangent()
+    }
+
+    /// Factorises the tangent assembled in `lu`: up to `block_lu::MAX_BLOCKS` free
+    /// particles by the block LU, else (or when its guard fails) by `lu` itself; each
+    /// factorisation and its time count in `report` (`lu` counts its own).
+    fn factor(&mut self, report: &mut QuasiStaticReport) -> bool {
+        let a = self.lu.assembled();
+        if a.n_blocks <= block_lu::MAX_BLOCKS {
+            let mut symbolic = false;
+            let t0 = Instant::now();
+            let ok = self.small.factor(&a, &mut symbolic);
+            report.factorization_time_s += t0.elapsed().as_secs_f64();
+            report.factorizations += 1;
+            report.symbolic_factorizations += u32::from(symbolic);
+            if ok {
+                self.small_active = true;
+                return true;
+            }
+        }
+        self.small.invalidate();
+        self.small_active = false;
+        self.lu.factor(report)
+    }
+
+    /// Solves K x = rhs in place with the kept factorisation (factorisations that `lu`'s
+    /// solve does as fallbacks count in `report`).
+    fn solve(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) {
+        if self.small_active {
+            self.small.solve(rhs);
+        } else {
+            self.lu.solve(rhs, report);
+        }
+    }
 }
 
 impl Clone for Cache {
@@ -593,12 +665,12 @@ impl World {
             .collect();
         let inv_w: Vec<f64> = w.iter().map(|v| 1.0 / v).collect();
         let mut fresh = false;
-        let mut need_refactor = !cache.lu.is_factored(n) || cache.lu.prefers_current_tangent();
+        let mut need_refactor = !cache.is_factored(n) || cache.prefers_current_tangent();
         let mut last_energy = f64::INFINITY;
         let mut history: Vec<f64> = Vec::with_capacity(MAX_ITERATIONS as usize + 1);
         for it in 0..=MAX_ITERATIONS {
             history.push(e.norm_n);
-            let k_n_m = cache.lu.translational_stiffness_n_m();
+            let k_n_m = cache.translational_stiffness_n_m();
             let floor = floor_n(k_n_m);
             let tol_r = (TOL_RESIDUAL * e.scale_n.max(1e-12)).max(floor);
             let floor_e = if k_n_m > 0.0 {
@@ -628,7 +700,7 @@ impl World {
                     let t0 = Instant::now();
                     eval_at(self, &du, &mut t, Some(&mut cache.lu));
                     report.tangent_time_s += t0.elapsed().as_secs_f64();
-                    let ok = cache.lu.factor(report);
+                    let ok = cache.factor(report);
                     if !ok {
                         report.residual_evaluations += evals.get();
                         return Attempt::NotConverged {
@@ -653,7 +725,7 @@ impl World {
                 // With the residual within tolerance the solve only has to tell whether
                 // the correction's energy is (sparse::CHECK_TOLERANCE).
                 cache.lu.set_check_only(small);
-                cache.lu.solve(&mut step, report);
+                cache.solve(&mut step, report);
                 report.solve_time_s += t0.elapsed().as_secs_f64();
                 if secant_used {
                     cache.secant.correct(&mut step);
@@ -665,7 +737,11 @@ impl World {
                     // negligible energy: converged at the current iterate (the world holds
                     // it and `e` its evaluation).
                     report.residual_evaluations += evals.get();
-                    return converged_at(cache, layout, &du, du_platen);
+                    // The predictor's history gets du plus this correction (module docs).
+                    for k in 0..n {
+                        trial[k] = du[k] + step[k];
+                    }
+                    return converged_at(cache, layout, &trial, du_platen);
                 }
                 let norm_old = e.norm_n;
                 r_old.clone_from(&e.r);
@@ -720,7 +796,7 @@ impl World {
         Attempt::NotConverged {
             residual_n: e.norm_n,
             tolerance_n: (TOL_RESIDUAL * e.scale_n.max(1e-12))
-                .max(floor_n(cache.lu.translational_stiffness_n_m())),
+                .max(floor_n(cache.translational_stiffness_n_m())),
         }
     }
 
@@ -1134,7 +1210,7 @@ fn converged_at(cache: &mut Cache, layout: &Layout, du: &[f64], du_platen: f64) 
 
 /// Increments kept for the predictor: a polynomial of degree PREDICTOR_POINTS through the
 /// committed state and that many earlier converged states.
-pub const PREDICTOR_POINTS: usize = 2;
+pub const PREDICTOR_POINTS: usize = 3;
 
 /// The predictor (module docs, "Newton strategy"): the states s_0 = 0 (the committed one,
 /// increment 0), s_1 = -a_1 (increment -d_1), s_2 = -a_1 - a_2 (-d_1 - d_2), ... of the
