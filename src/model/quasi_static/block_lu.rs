@@ -120,28 +120,14 @@ impl BlockLu {
         let n = self.n;
         // Mean diagonal stiffness of the translational and rotational unknowns (the rule of
         // module `sparse`).
-        let (mut sum, mut count) = ([0.0f64; 2], [0usize; 2]);
-        for (k, &(r, c)) in a.keys.iter().enumerate() {
-            if r == c && !a.pinned[r as usize] {
-                for i in 0..6 {
-                    sum[i / 3] += a.blocks[k][7 * i].abs();
-                    count[i / 3] += 1;
-                }
-            }
-        }
-        let mean = |t: usize| {
-            if count[t] > 0 && sum[t] > 0.0 {
-                sum[t] / count[t] as f64
-            } else {
-                1.0
-            }
-        };
-        let diag = [mean(0), mean(1)];
-        self.translational_stiffness_n_m = if count[0] > 0 && sum[0] > 0.0 {
-            sum[0] / count[0] as f64
-        } else {
-            0.0
-        };
+        let (diag, k_t) = super::sparse::diagonal_scales(
+            a.keys
+                .iter()
+                .zip(a.blocks)
+                .filter(|(&(r, c), _)| r == c && !a.pinned[r as usize])
+                .map(|(_, blk)| blk),
+        );
+        self.translational_stiffness_n_m = k_t;
         for v in self.val.iter_mut() {
             *v = [0.0; 36];
         }
@@ -552,7 +538,7 @@ mod tests {
             );
             let (mut x_block, mut x_sparse) = (r.clone(), r.clone());
             block.solve(&mut x_block);
-            sparse.solve(&mut x_sparse);
+            sparse.solve(&mut x_sparse, &mut report);
             let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
             let diff: Vec<f64> = x_block.iter().zip(&x_sparse).map(|(a, b)| a - b).collect();
             let rel = norm(&diff) / norm(&x_sparse);
@@ -626,7 +612,7 @@ mod tests {
             });
             let mut x = r.clone();
             let sb = time(&mut || block.solve(&mut x));
-            let ss = time(&mut || sparse.solve(&mut x));
+            let ss = time(&mut || sparse.solve(&mut x, &mut report));
             println!(
                 "{} ({} free particles): factorisation block {:.3} ms / faer {:.3} ms, solve block {:.1} us / faer {:.1} us, {} off-diagonal blocks per factor",
                 s.name,

@@ -397,31 +397,12 @@ impl BlockLu {
     /// Factorises the assembled tangent plus the regularisation (module docs); false for a
     /// singular or non-finite matrix.
     pub fn factor(&mut self, report: &mut QuasiStaticReport) -> bool {
-        // Mean diagonal stiffness of the translational and rotational unknowns.
-        let (mut sum, mut count) = ([0.0f64; 2], [0usize; 2]);
-        for k in 0..self.n_blocks {
-            if self.pinned[k] {
-                continue;
-            }
-            let blk = &self.blocks[self.index[&(k as u32, k as u32)]];
-            for a in 0..6 {
-                sum[a / 3] += blk[7 * a].abs();
-                count[a / 3] += 1;
-            }
-        }
-        let mean = |t: usize| {
-            if count[t] > 0 && sum[t] > 0.0 {
-                sum[t] / count[t] as f64
-            } else {
-                1.0
-            }
-        };
-        let diag = [mean(0), mean(1)];
-        self.translational_stiffness_n_m = if count[0] > 0 && sum[0] > 0.0 {
-            sum[0] / count[0] as f64
-        } else {
-            0.0
-        };
+        let (diag, k_t) = diagonal_scales(
+            (0..self.n_blocks)
+                .filter(|&k| !self.pinned[k])
+                .map(|k| &self.blocks[self.index[&(k as u32, k as u32)]]),
+        );
+        self.translational_stiffness_n_m = k_t;
         for (k, &(rb, cb)) in self.keys.iter().enumerate() {
             let cbu = cb as usize;
             let nb = self.col_start[cbu + 1] - self.col_start[cbu];
@@ -753,6 +734,27 @@ impl BlockLu {
             }
         }
     }
+}
+
+/// The scales of the regularisation (module docs): the mean absolute diagonal stiffness of
+/// the translational and of the rotational unknowns over the given diagonal blocks of the
+/// free particles, in the order given (1 where there is none), and the mean translational
+/// one (N/m; 0 where there is none). Shared by this solver and `block_lu`.
+pub fn diagonal_scales<'a>(
+    diagonal_blocks: impl Iterator<Item = &'a [f64; 36]>,
+) -> ([f64; 2], f64) {
+    let (mut sum, mut count) = ([0.0f64; 2], [0usize; 2]);
+    for blk in diagonal_blocks {
+        for a in 0..6 {
+            sum[a / 3] += blk[7 * a].abs();
+            count[a / 3] += 1;
+        }
+    }
+    let mean = |t: usize| (count[t] > 0 && sum[t] > 0.0).then(|| sum[t] / count[t] as f64);
+    (
+        [mean(0).unwrap_or(1.0), mean(1).unwrap_or(1.0)],
+        mean(0).unwrap_or(0.0),
+    )
 }
 
 #[cfg(test)]
