@@ -69,14 +69,8 @@
 //! factorisations; a corrected step that does not reduce the residual is retried without
 //! the pairs before the tangent is refactorised. The predictor extrapolates the last
 //! [`PREDICTOR_POINTS`] converged increments by the Lagrange polynomial in the platen
-//! displacement (cubic). When an increment converges on the energy of a correction just
-//! solved for, the increment it keeps is the converged one plus that correction, which is
-//! not evaluated: the committed state is the evaluated one that met the criterion, and the
-//! predictor's point is closer to the equilibrium path, so that the extrapolation amplifies
-//! less of the scatter of the converged states. On the cube (500 steps, callgrind): 1026
-//! residual evaluations and 424 M instructions with the quadratic predictor on converged
-//! states, 919 and 391 M this way; a further solve for every other converged increment
-//! (908 evaluations) and a quartic predictor (961) cost more.
+//! displacement (quadratic; higher degrees amplify the round-off of the converged states
+//! and were slower on the cube and spherical_random).
 //! An attempt ends early (fail fast) when the residual is not finite, or when it has not
 //! dropped below [`STAGNATION_RATE`] of its value [`STAGNATION_ITERATIONS`] iterations
 //! earlier.
@@ -737,11 +731,7 @@ impl World {
                     // negligible energy: converged at the current iterate (the world holds
                     // it and `e` its evaluation).
                     report.residual_evaluations += evals.get();
-                    // The predictor's history gets du plus this correction (module docs).
-                    for k in 0..n {
-                        trial[k] = du[k] + step[k];
-                    }
-                    return converged_at(cache, layout, &trial, du_platen);
+                    return converged_at(cache, layout, &du, du_platen);
                 }
                 let norm_old = e.norm_n;
                 r_old.clone_from(&e.r);
@@ -1210,7 +1200,7 @@ fn converged_at(cache: &mut Cache, layout: &Layout, du: &[f64], du_platen: f64) 
 
 /// Increments kept for the predictor: a polynomial of degree PREDICTOR_POINTS through the
 /// committed state and that many earlier converged states.
-pub const PREDICTOR_POINTS: usize = 3;
+pub const PREDICTOR_POINTS: usize = 2;
 
 /// The predictor (module docs, "Newton strategy"): the states s_0 = 0 (the committed one,
 /// increment 0), s_1 = -a_1 (increment -d_1), s_2 = -a_1 - a_2 (-d_1 - d_2), ... of the
