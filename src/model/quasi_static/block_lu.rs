@@ -471,16 +471,7 @@ mod tests {
     fn assembled(w: &mut World, u_m: f64, trial_m: f64) -> (SparseLu, Vec<f64>, Vec<bool>) {
         let layout = w.layout();
         let c = w.committed();
-        let du: Vec<f64> = (0..6 * layout.free.len())
-            .map(|k| {
-                let s = (1.7 * k as f64).sin();
-                if k % 6 < 3 {
-                    trial_m * s
-                } else {
-                    trial_m / 2e-3 * s
-                }
-            })
-            .collect();
+        let du = super::super::sparse::trial_increment(layout.free.len(), trial_m);
         let mut lu = SparseLu::default();
         w.set_trial(&layout, &c, &du, u_m, 1.0);
         let mut e = Eval::default();

@@ -757,6 +757,24 @@ pub fn diagonal_scales<'a>(
     )
 }
 
+/// A trial increment away from equilibrium for `n_free` free particles (translations up to
+/// `trial_m`, rotations up to trial_m / 2 mm), fixed pseudo-random: it makes the
+/// co-rotational terms of the tangent unsymmetric (the tests of this module and of
+/// `block_lu`).
+#[cfg(test)]
+pub(super) fn trial_increment(n_free: usize, trial_m: f64) -> Vec<f64> {
+    (0..6 * n_free)
+        .map(|k| {
+            let s = (1.7 * k as f64).sin();
+            if k % 6 < 3 {
+                trial_m * s
+            } else {
+                trial_m / 2e-3 * s
+            }
+        })
+        .collect()
+}
+
 #[cfg(test)]
 mod tests {
     use super::super::{Eval, World};
@@ -777,19 +795,7 @@ mod tests {
         let mut w = World::new(&params, &s).unwrap();
         let layout = w.layout();
         let c = w.committed();
-        // A trial increment away from equilibrium (translations up to `trial_m`, rotations
-        // up to trial_m / 2 mm), fixed pseudo-random: it makes the co-rotational terms of
-        // the tangent unsymmetric.
-        let du: Vec<f64> = (0..6 * layout.free.len())
-            .map(|k| {
-                let s = (1.7 * k as f64).sin();
-                if k % 6 < 3 {
-                    trial_m * s
-                } else {
-                    trial_m / 2e-3 * s
-                }
-            })
-            .collect();
+        let du = trial_increment(layout.free.len(), trial_m);
         let mut lu = BlockLu::default();
         lu.set_method_override(Some(method));
         if let Ok(t) = std::env::var("QL_TOL") {
