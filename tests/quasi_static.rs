@@ -649,3 +649,59 @@ fn cube_unloaded_back_to_zero_converges() {
         o.reaction_force_n
     );
 }
+
+/// The answer is a property of the model, not of the increments (issue 11): spherical_random
+/// (seed 1) 0 -> 1 mm in 500 and in 1000 calls gives the same reaction force and peak bond
+/// stress at 0.2, 0.5, 0.75 and 1 mm within 1e-5 relative. The agglomerate touches each platen
+/// at a single point, so its rotation about the line through the two points has no stiffness
+/// (module docs, "Singular cases"). Before the rule that keeps that rotation out of the
+/// predictor, the predictor extrapolated whatever of it Newton had left in the last
+/// increments, the rotation grew along the run (to ~3 rad with a cubic predictor), the end
+/// particles rolled on the platens, and the two runs differed by 6.5e-5 in the peak stress at
+/// 1 mm (1000 vs 500: 4.4e-5 and 1.09e-4 from the explicit reference); with it they agree to
+/// ~1e-7 (measured), and the cubic and quartic predictors give the same answers to ~1e-8.
+/// The tolerance, 1e-5, is 50x below the 5e-4 of the comparison with the explicit solver.
+/// ~2 s (release).
+#[test]
+fn sphere_answer_does_not_depend_on_the_number_of_calls() {
+    let params = Params {
+        seed: 1,
+        ..Params::default()
+    };
+    let s = StructureKind::SphericalRandom.build(&params).unwrap();
+    // (force N, peak bond stress Pa) at 0.2, 0.5, 0.75, 1 mm.
+    let run = |calls: usize| -> Vec<(f64, f64)> {
+        let mut w = World::new(&params, &s).unwrap();
+        let mut out = Vec::new();
+        for k in 1..=calls {
+            let u = 1e-3 * k as f64 / calls as f64;
+            converged(w.equilibrate(u, 5.0 / calls as f64).unwrap());
+            if [0.2, 0.5, 0.75, 1.0].contains(&(k as f64 / calls as f64)) {
+                let o = w.observables();
+                out.push((o.reaction_force_n, o.peak_bond_stress_pa));
+            }
+        }
+        out
+    };
+    let (coarse, fine) = (run(500), run(1000));
+    assert_eq!(coarse.len(), 4);
+    assert_eq!(fine.len(), 4);
+    for (u, (a, b)) in [0.2, 0.5, 0.75, 1.0].iter().zip(coarse.iter().zip(&fine)) {
+        println!(
+            "u = {u} mm: F {:.9} / {:.9} N ({:.1e}), peak {:.6e} / {:.6e} Pa ({:.1e})",
+            a.0,
+            b.0,
+            rel(a.0, b.0),
+            a.1,
+            b.1,
+            rel(a.1, b.1)
+        );
+        assert!(rel(a.0, b.0) < 1e-5, "u = {u} mm: F {} vs {} N", a.0, b.0);
+        assert!(
+            rel(a.1, b.1) < 1e-5,
+            "u = {u} mm: peak {} vs {} Pa",
+            a.1,
+            b.1
+        );
+    }
+}

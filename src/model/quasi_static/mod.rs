@@ -70,7 +70,10 @@
 //! the pairs before the tangent is refactorised. The predictor extrapolates the last
 //! [`PREDICTOR_POINTS`] converged increments by the Lagrange polynomial in the platen
 //! displacement (quadratic; higher degrees amplify the round-off of the converged states
-//! and were slower on the cube and spherical_random).
+//! and were slower on the cube and spherical_random). The increments it extrapolates carry
+//! no part along a free rotation (see "Singular cases"): such a part is not driven by any
+//! load, Newton does not remove it (no stiffness), so an extrapolation would repeat it in
+//! every increment and let it grow along the run.
 //! An attempt ends early (fail fast) when the residual is not finite, or when it has not
 //! dropped below [`STAGNATION_RATE`] of its value [`STAGNATION_ITERATIONS`] iterations
 //! earlier.
@@ -96,9 +99,34 @@
 //!   [`REGULARISATION`] times the mean diagonal stiffness on every translational and
 //!   rotational degree of freedom. The residual is untouched, so the equilibrium found is
 //!   the model's own; along a zero-stiffness mode the residual has no component (no load
-//!   drives the mode), so the mode is not moved. For loaded modes the regularisation changes
+//!   drives the mode). For loaded modes the regularisation changes
 //!   the tangent by 1e-8 of its diagonal, which only slows Newton's quadratic convergence
-//!   imperceptibly.
+//!   imperceptibly. Along a zero-stiffness mode the equilibrium is not unique, and a
+//!   Newton step with the regularised (and possibly earlier) tangent can move along it by
+//!   a residual component over 1e-8 of the stiffness.
+//! - A free rotation: a component (through intact bonds and active contacts) that holds no
+//!   held particle and touches the platens only at points on one line (two contact points,
+//!   or more within [`FREE_ROTATION_LINE_TOLERANCE`] of the largest radius of that line)
+//!   can rotate about that line with no stiffness: no contact has a torsional or rolling
+//!   stiffness (without the rolling friction option), and the contact points stay where
+//!   they are. A single contact point leaves the three rotations about it. So
+//!   spherical_random (seed 1) between the platens, touched by each at one particle, up to
+//!   1 mm: the smallest singular value of its tangent at 0.2 mm is 1.9e-7 N/m against
+//!   1.3e6 N/m, its singular vector the rotation about the line through the two contact
+//!   points to 4e-4. Rule: after every converged increment, the increment the predictor
+//!   keeps has its part along these rotations removed, in the metric of the particles'
+//!   masses and moments of inertia (the explicit solver, starting at rest with no load
+//!   about the free axis, gains no angular momentum about it). The committed equilibrium
+//!   is Newton's; only where the next Newton starts changes. Without the rule the
+//!   predictor extrapolated the rotation that Newton had left, the rotation grew
+//!   (spherical_random to 1 mm in 500 calls: 1.8e-3 rad with the quadratic predictor,
+//!   3.1 rad with a cubic one), the two end particles rolled on the platens, and the
+//!   answer depended on the predictor and the increments: peak bond stress at 1 mm
+//!   -3.2e-2 from the explicit reference with the cubic predictor, +1.1e-4, +4.4e-5 and
+//!   -2.1e-5 with the quadratic one in 500, 1000 and 2000 calls. With the rule the cubic
+//!   and quartic predictors and 250 to 2000 calls agree within 1e-8 in the force and
+//!   1e-7 in the peak stress, and all are within 1e-6 of the reference at 1 mm
+//!   (tests/quasi_static.rs, `sphere_answer_does_not_depend_on_the_number_of_calls`).
 //!
 //! # Limitations
 //! - The rolling friction option (constant directional torque -mu_r R* F_n w/|w|) is
@@ -111,6 +139,14 @@
 //!   same error.
 //! - External forces and gravity are applied in full in every sub-increment (only the
 //!   platen displacement is cut).
+//! - The free-rotation rule (see "Singular cases") keeps the rotation out of the predictor
+//!   only; a Newton solve that starts far from the equilibrium can still move along it.
+//!   Without any predictor (every call from the committed state) spherical_random drifts
+//!   by 2e-2 rad to 1 mm and its peak stress there is 1.0e-3 from the reference. Newton
+//!   starts from the committed state in the first call and after every cut (the history is
+//!   cleared); the runs measured above had no cut. Zero-stiffness modes that are not rigid rotations of a component
+//!   (e.g. the spin of a particle held only by contacts about their common normal) are not
+//!   covered, nor are components touching a held particle.
 //! - The work buffers and the kept factorisation are not state: a cloned or deserialised
 //!   world starts with an empty cache (its first call factorises anew; results agree within
 //!   the tolerance).
@@ -161,6 +197,10 @@ pub const REUSE_RATE: f64 = 0.5;
 pub const LINE_SEARCH_HALVINGS: u32 = 6;
 /// Tangent-only regularisation relative to the mean diagonal stiffness.
 pub const REGULARISATION: f64 = 1e-8;
+/// Distance from the line through the outermost platen contact points of a component,
+/// relative to the largest particle radius, within which a further contact point counts as
+/// on that line (module docs, "Singular cases").
+pub const FREE_ROTATION_LINE_TOLERANCE: f64 = 1e-9;
 /// Bisection tolerance of the bond failure onset, as a fraction of the increment.
 pub const ONSET_FRACTION_TOLERANCE: f64 = 1e-3;
 
@@ -566,6 +606,7 @@ impl World {
             let c = self.committed();
             match self.newton(cache, layout, &c, u_target, h_s, &mut eval, report) {
                 Attempt::Converged => {
+                    self.strip_free_rotations(cache, layout, &mut eval, u_target - c.u_m);
                     self.commit(layout, &eval, u_target);
                     report.sub_increments += 1;
                     report.residual_n = eval.norm_n;
@@ -599,6 +640,148 @@ impl World {
                     // The extrapolation may be what failed: predict nothing after a cut.
                     cache.increments.clear();
                     cache.secant.clear();
+                }
+            }
+        }
+    }
+
+    /// The rotations that no stiffness resists at the equilibrium just found (module docs,
+    /// "Singular cases"): per component (through intact bonds and active contacts, `e`'s)
+    /// that holds no held particle and touches the platens only at points on one line, the
+    /// rotation about that line; with a single contact point, the three rotations about it.
+    /// Empty without platens or with the rolling friction option (whose torque resists the
+    /// rolling part of such a rotation).
+    fn free_rotations(&self, layout: &Layout, e: &mut Eval) -> Vec<FreeRotation> {
+        let p = &self.particles;
+        if !self.platens.enabled || self.params.rolling_friction > 0.0 {
+            return Vec::new();
+        }
+        let n_p = p.len();
+        let groups = &mut e.groups;
+        let mut held = vec![false; n_p];
+        for i in 0..n_p {
+            if p.constraint[i] != Constraint::Free {
+                let r = groups.root(i);
+                held[r] = true;
+            }
+        }
+        let (top_z, bottom_z) = (self.platens.top_z_m(), self.platens.bottom_z_m);
+        let mut slot = vec![u32::MAX; n_p];
+        let mut found: Vec<(FreeRotation, Vec<Vector3<f64>>)> = Vec::new();
+        for (k, &i) in layout.free.iter().enumerate() {
+            let r = groups.root(i);
+            if e.pinned[k] || held[r] {
+                continue;
+            }
+            if slot[r] == u32::MAX {
+                slot[r] = found.len() as u32;
+                let empty = FreeRotation {
+                    members: Vec::new(),
+                    point: Vector3::zeros(),
+                    axes: Vec::new(),
+                };
+                found.push((empty, Vec::new()));
+            }
+            let (mode, anchors) = &mut found[slot[r] as usize];
+            mode.members.push(k);
+            // The particle's point at each platen contact where `evaluate` measures the
+            // tangential displacement and applies the force: centre - n r (n from the
+            // platen to the particle); the overlap test is `evaluate`'s.
+            let (x, radius) = (p.position_m[i], p.radius_m[i]);
+            if bottom_z - (x.z - radius) > 0.0 {
+                anchors.push(x - Vector3::z() * radius);
+            }
+            if (x.z + radius) - top_z > 0.0 {
+                anchors.push(x + Vector3::z() * radius);
+            }
+        }
+        let r_max = layout.radius_m.iter().cloned().fold(0.0, f64::max);
+        let tolerance_m = FREE_ROTATION_LINE_TOLERANCE * r_max;
+        let mut out = Vec::new();
+        for (mut mode, anchors) in found {
+            // A component without contact points is floating (its lowest particle pinned).
+            let Some(&p0) = anchors.first() else {
+                continue;
+            };
+            let (far, d) = anchors
+                .iter()
+                .map(|q| (*q, (q - p0).norm()))
+                .fold((p0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
+            mode.point = p0;
+            if d <= tolerance_m {
+                mode.axes = vec![Vector3::x(), Vector3::y(), Vector3::z()];
+            } else {
+                let a = (far - p0) / d;
+                let on_line = anchors.iter().all(|q| {
+                    let v = q - p0;
+                    (v - a * a.dot(&v)).norm() <= tolerance_m
+                });
+                if !on_line {
+                    continue;
+                }
+                mode.axes = vec![a];
+            }
+            out.push(mode);
+        }
+        out
+    }
+
+    /// Removes from the predictor's latest converged increment (the one `converged_at` has
+    /// just recorded for a platen increment `du_platen`) its part along the free rotations
+    /// of the equilibrium the world holds ([`Self::free_rotations`]), in the metric of the
+    /// particles' masses and moments of inertia: the increment the predictor extrapolates
+    /// has no angular momentum about a free axis, as the explicit solver's motion from rest
+    /// has none (no load drives that rotation). The committed state is not changed (module
+    /// docs, "Singular cases").
+    fn strip_free_rotations(
+        &self,
+        cache: &mut Cache,
+        layout: &Layout,
+        e: &mut Eval,
+        du_platen: f64,
+    ) {
+        if du_platen == 0.0 || cache.last_free != layout.free {
+            return;
+        }
+        let modes = self.free_rotations(layout, e);
+        let Some((du, _)) = cache.increments.front_mut() else {
+            return;
+        };
+        let p = &self.particles;
+        for m in &modes {
+            // Amplitudes alpha of the rigid rotations phi_a (dx_i = a x (x_i - point),
+            // theta_i = a) that minimise |du - sum alpha_a phi_a| in the mass metric:
+            // G alpha = b, G_ab = phi_a . M phi_b, b_a = phi_a . M du.
+            let na = m.axes.len();
+            let mut g = nalgebra::Matrix3::<f64>::zeros();
+            let mut b = Vector3::<f64>::zeros();
+            for &k in &m.members {
+                let i = layout.free[k];
+                let (mass, inertia) = (p.mass_kg[i], p.inertia_kg_m2[i]);
+                let arm = p.position_m[i] - m.point;
+                let dx = Vector3::from_column_slice(&du[6 * k..6 * k + 3]);
+                let th = Vector3::from_column_slice(&du[6 * k + 3..6 * k + 6]);
+                for a in 0..na {
+                    let va = m.axes[a].cross(&arm);
+                    b[a] += mass * va.dot(&dx) + inertia * m.axes[a].dot(&th);
+                    for c in 0..na {
+                        let vc = m.axes[c].cross(&arm);
+                        g[(a, c)] += mass * va.dot(&vc) + inertia * m.axes[a].dot(&m.axes[c]);
+                    }
+                }
+            }
+            for a in na..3 {
+                g[(a, a)] = 1.0;
+            }
+            let Some(alpha) = g.cholesky().map(|ch| ch.solve(&b)) else {
+                continue;
+            };
+            let w = (0..na).fold(Vector3::zeros(), |w, a| w + m.axes[a] * alpha[a]);
+            for &k in &m.members {
+                let dx = w.cross(&(p.position_m[layout.free[k]] - m.point));
+                for a in 0..3 {
+                    du[6 * k + a] -= dx[a];
+                    du[6 * k + 3 + a] -= w[a];
                 }
             }
         }
@@ -1091,6 +1274,16 @@ impl World {
         self.platens.displacement_m = u_m;
         self.zero_velocities();
     }
+}
+
+/// A rotation that no stiffness resists ([`World::free_rotations`]).
+struct FreeRotation {
+    /// The component's free particles (by free index).
+    members: Vec<usize>,
+    /// A point on the axis (m).
+    point: Vector3<f64>,
+    /// Unit axes: one for a line, three for a single point.
+    axes: Vec<Vector3<f64>>,
 }
 
 /// Connected components of particles (union-find with path halving and union by size)
