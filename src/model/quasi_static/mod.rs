@@ -127,6 +127,10 @@
 //!   and quartic predictors and 250 to 2000 calls agree within 1e-8 in the force and
 //!   1e-7 in the peak stress, and all are within 1e-6 of the reference at 1 mm
 //!   (tests/quasi_static.rs, `sphere_answer_does_not_depend_on_the_number_of_calls`).
+//!   Its cost there (500 calls, callgrind): 643 -> 702 Newton iterations, 1107 -> 1215
+//!   residual evaluations, 13 -> 23 factorisations, 2.29 -> 2.66 G instructions (+16 %):
+//!   the predictor no longer anticipates the rotation that Newton leaves in each increment.
+//!   The cube has no free rotation (many platen contacts) and is unchanged.
 //!
 //! # Limitations
 //! - The rolling friction option (constant directional torque -mu_r R* F_n w/|w|) is
