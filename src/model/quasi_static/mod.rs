@@ -106,7 +106,8 @@
 //!   a residual component over 1e-8 of the stiffness.
 //! - A free rotation: a component (through intact bonds and active contacts) that holds no
 //!   held particle and touches the platens only at points on one line (two contact points,
-//!   or more within [`FREE_ROTATION_LINE_TOLERANCE`] of the largest radius of that line)
+//!   or more within [`FREE_ROTATION_LINE_TOLERANCE`] times the largest particle radius of
+//!   that line)
 //!   can rotate about that line with no stiffness: no contact has a torsional or rolling
 //!   stiffness (without the rolling friction option), and the contact points stay where
 //!   they are. A single contact point leaves the three rotations about it. So
@@ -119,8 +120,9 @@
 //!   about the free axis, gains no angular momentum about it). The committed equilibrium
 //!   is Newton's; only where the next Newton starts changes. Without the rule the
 //!   predictor extrapolated the rotation that Newton had left, the rotation grew
-//!   (spherical_random to 1 mm in 500 calls: 1.8e-3 rad with the quadratic predictor,
-//!   3.1 rad with a cubic one), the two end particles rolled on the platens, and the
+//!   (spherical_random to 1 mm in 500 calls with a cubic predictor: 3.1 rad about the
+//!   line, measured on a particle's orientation), the two end particles rolled on the
+//!   platens, and the
 //!   answer depended on the predictor and the increments: peak bond stress at 1 mm
 //!   -3.2e-2 from the explicit reference with the cubic predictor, +1.1e-4, +4.4e-5 and
 //!   -2.1e-5 with the quadratic one in 500, 1000 and 2000 calls. With the rule the cubic
@@ -145,12 +147,13 @@
 //!   platen displacement is cut).
 //! - The free-rotation rule (see "Singular cases") keeps the rotation out of the predictor
 //!   only; a Newton solve that starts far from the equilibrium can still move along it.
-//!   Without any predictor (every call from the committed state) spherical_random drifts
-//!   by 2e-2 rad to 1 mm and its peak stress there is 1.0e-3 from the reference. Newton
-//!   starts from the committed state in the first call and after every cut (the history is
-//!   cleared); the runs measured above had no cut. Zero-stiffness modes that are not rigid rotations of a component
-//!   (e.g. the spin of a particle held only by contacts about their common normal) are not
-//!   covered, nor are components touching a held particle.
+//!   Without any predictor (every call from the committed state) spherical_random turns
+//!   about the line by 2.6e-2 rad more than with it by 1 mm, and its peak stress there is
+//!   1.0e-3 from the reference. Newton starts from the committed state in the first call
+//!   and after every cut (the history is cleared); the runs measured above had no cut.
+//!   Zero-stiffness modes that are not rigid rotations of a component (e.g. the spin of a
+//!   particle held only by contacts about their common normal) are not covered, nor are
+//!   components touching a held particle.
 //! - The work buffers and the kept factorisation are not state: a cloned or deserialised
 //!   world starts with an empty cache (its first call factorises anew; results agree within
 //!   the tolerance).
