@@ -705,3 +705,78 @@ fn sphere_answer_does_not_depend_on_the_number_of_calls() {
         );
     }
 }
+
+/// Issue 11: a trial state that moves a particle out of reach of a contact must not lose
+/// the contact's committed tangential history. Particle 1 (free) is bonded to particle 0
+/// (fixed) and touches particle 2 (fixed, above it); platens off. External forces on
+/// particle 1: 0.05 N along the bond's axis, which shears the contact (it sticks: its
+/// tangential force is far below 0.3 times its normal force), and 2 N up into particle 2.
+/// A first call at zero platen displacement (not an increment the predictor records) finds
+/// that equilibrium; a second, to 10 nm, with the upward force reduced to 1 N, moves
+/// particle 1 down by 6.3 um. The third call, to 1 um with nothing else changed, starts
+/// from the predictor, which extrapolates the second call's motion to the 99 times larger
+/// platen increment: a trial 0.63 mm away, beyond the 0.4 mm skin, so the neighbour
+/// list is rebuilt there without the pair. The committed state is already the equilibrium
+/// of the unchanged loads (the stick contact's history holds its tangential force), so the
+/// third call must leave particle 1 where it was and the contact's tangential force as it
+/// was: to 1e-11 m (the residual tolerance, 1e-8 of the ~2 N force scale, over the bond's
+/// ~1e4 N/m is ~2e-12 m) and 1e-6 relative. With the history lost, the contact restarts
+/// from zero and particle 1 moves until the bond and the contact share the load anew
+/// (measured before the fix: by 2.7e-7 m, the tangential force 0.149 -> 0.112 N).
+#[test]
+fn a_trial_beyond_the_skin_keeps_the_committed_contact_history() {
+    let params = Params::default();
+    let centres = vec![
+        Vector3::zeros(),
+        Vector3::new(L_B, 0.0, 0.0),
+        Vector3::new(L_B, 0.0, 2.0 * R),
+    ];
+    let s = Structure {
+        name: "bonded particle under a fixed one".into(),
+        centres_m: centres,
+        radii_m: vec![R; 3],
+        bonds: Some(vec![(0, 1)]),
+        default_contact_radius_m: R_B,
+    };
+    let mut w = World::new(&params, &s).unwrap();
+    w.take_warnings();
+    w.set_platens_enabled(false);
+    w.set_constraint(0, agglomerate_fmu::model::Constraint::Fixed);
+    w.set_constraint(2, agglomerate_fmu::model::Constraint::Fixed);
+    let contact = |w: &World| -> (f64, f64) {
+        let c = w
+            .contact_reports()
+            .into_iter()
+            .find(|c| c.i == 1)
+            .expect("particles 1 and 2 in contact");
+        (c.tangential_force_n, c.normal_force_n)
+    };
+    w.particles_mut().external_force_n[1] = Vector3::new(0.05, 0.0, 2.0);
+    converged(w.equilibrate(0.0, 1e-3).unwrap());
+    let x0 = w.particles().position_m[1];
+    w.particles_mut().external_force_n[1] = Vector3::new(0.05, 0.0, 1.0);
+    converged(w.equilibrate(10e-9, 1e-3).unwrap());
+    let x1 = w.particles().position_m[1];
+    let (ft1, fn1) = contact(&w);
+    println!(
+        "second call: particle 1 moved by {:.3e} m; contact Ft = {ft1:.6e} N, Fn = {fn1:.6e} N",
+        (x1 - x0).norm()
+    );
+    assert!(
+        ft1 > 1e-3 && ft1 < 0.9 * params.particle_friction * fn1,
+        "stick"
+    );
+    converged(w.equilibrate(1e-6, 1e-3).unwrap());
+    let x2 = w.particles().position_m[1];
+    let (ft2, _) = contact(&w);
+    println!(
+        "third call: particle 1 moved by {:.3e} m; contact Ft = {ft2:.6e} N",
+        (x2 - x1).norm()
+    );
+    assert!(
+        (x2 - x1).norm() < 1e-11,
+        "moved by {:e} m",
+        (x2 - x1).norm()
+    );
+    assert!(rel(ft2, ft1) < 1e-6, "Ft {ft2:e} N, was {ft1:e} N");
+}

@@ -180,6 +180,7 @@ use std::time::Instant;
 use nalgebra::{UnitQuaternion, Vector3};
 
 use super::bond::fails;
+use super::neighbor::NeighborList;
 use super::particles::Constraint;
 use super::{ModelError, World};
 use linearize::left_jacobian;
@@ -355,6 +356,10 @@ struct Committed {
     x: Vec<Vector3<f64>>,
     q: Vec<UnitQuaternion<f64>>,
     u_m: f64,
+    /// The neighbour list with the committed tangential histories: restored after a failed
+    /// attempt, and the source of the histories after a rebuild at a trial state
+    /// ([`World::update_neighbors`]).
+    neighbors: NeighborList,
 }
 
 /// The result of one residual evaluation.
@@ -543,6 +548,7 @@ impl World {
             x: self.particles.position_m.clone(),
             q: self.particles.orientation.clone(),
             u_m: self.platens.displacement_m,
+            neighbors: self.neighbors.clone(),
         }
     }
 
@@ -550,7 +556,6 @@ impl World {
     fn snapshot(&self) -> Snapshot {
         Snapshot {
             committed: self.committed(),
-            neighbors: self.neighbors.clone(),
             bottom_history: self.platens.bottom_history_m.clone(),
             top_history: self.platens.top_history_m.clone(),
             forces: self.particles.force_n.clone(),
@@ -563,7 +568,7 @@ impl World {
         self.particles.position_m.clone_from(&s.committed.x);
         self.particles.orientation.clone_from(&s.committed.q);
         self.platens.displacement_m = s.committed.u_m;
-        self.neighbors.clone_from(&s.neighbors);
+        self.neighbors.clone_from(&s.committed.neighbors);
         self.platens.bottom_history_m.clone_from(&s.bottom_history);
         self.platens.top_history_m.clone_from(&s.top_history);
         self.particles.force_n.clone_from(&s.forces);
@@ -631,6 +636,7 @@ impl World {
                     self.particles.position_m.clone_from(&c.x);
                     self.particles.orientation.clone_from(&c.q);
                     self.platens.displacement_m = c.u_m;
+                    self.neighbors.clone_from(&c.neighbors);
                     self.zero_velocities();
                     cuts += 1;
                     if cuts > MAX_CUTS {
@@ -1023,8 +1029,7 @@ impl World {
     ) {
         let n_p = self.particles.len();
         let n_free = layout.free.len();
-        self.neighbors
-            .update(&self.particles.position_m, &self.particles.radius_m);
+        self.update_neighbors(c);
         if let Some(lu) = lu.as_deref_mut() {
             let mut pairs: Vec<(u32, u32)> = Vec::new();
             let b = &self.bonds;
@@ -1266,6 +1271,37 @@ impl World {
         }
     }
 
+    /// Brings the neighbour list to the trial positions the particles hold. A rebuild there
+    /// carries the histories of the list it replaces, which can be an earlier trial's that
+    /// lacked a pair the committed state has in contact (a trial that moved a particle out of
+    /// the pair's reach and was then rejected, by the line search or by a failed attempt):
+    /// the pair would come back with no history, its committed tangential displacement lost
+    /// for good (tests/quasi_static.rs,
+    /// `a_trial_beyond_the_skin_keeps_the_committed_contact_history`). So after a rebuild
+    /// every pair takes its history from the committed list, by pair (zero for a pair that
+    /// list does not hold): the list's histories are always the committed ones, as the
+    /// contact laws of `evaluate` need. Without a pair lost this changes no value.
+    fn update_neighbors(&mut self, c: &Committed) {
+        let p = &self.particles;
+        if !self.neighbors.update(&p.position_m, &p.radius_m) {
+            return;
+        }
+        let nb = &mut self.neighbors;
+        let (pairs, history) = (&c.neighbors.pairs, &c.neighbors.history_m);
+        // Both lists are sorted by pair.
+        let mut k = 0;
+        for (pair, h) in nb.pairs.iter().zip(nb.history_m.iter_mut()) {
+            while k < pairs.len() && pairs[k] < *pair {
+                k += 1;
+            }
+            *h = if k < pairs.len() && pairs[k] == *pair {
+                history[k]
+            } else {
+                Vector3::zeros()
+            };
+        }
+    }
+
     /// Commits the converged trial state of `e` (positions and orientations are already
     /// in the particles): tangential histories, forces, reactions; velocities
     /// zero.
@@ -1454,7 +1490,6 @@ fn predict(
 /// The mutable state restored after a failed attempt or between bisection solves.
 struct Snapshot {
     committed: Committed,
-    neighbors: super::neighbor::NeighborList,
     bottom_history: Vec<Vector3<f64>>,
     top_history: Vec<Vector3<f64>>,
     forces: Vec<Vector3<f64>>,
