@@ -25,7 +25,10 @@
 //! for a zero duration), and the committed tangential histories: `evaluate` then gives the
 //! trial history and the Coulomb return mapping exactly as in the explicit solver. Gravity,
 //! external loads and the rolling friction option as in the explicit force loop; no global
-//! damping. Histories are committed only when an increment has converged.
+//! damping. Histories are committed only when an increment has converged; a neighbour list
+//! rebuilt at a trial state takes every pair's history from the committed list (by pair), so
+//! a trial that moved a pair out of reach and was rejected loses no history, and a failed
+//! attempt restores the committed list.
 //!
 //! # Tangent
 //! The exact derivative of that residual, by forward-mode dual numbers (module `dual`) over
