@@ -532,15 +532,29 @@ fn quasi_static_ramp_only() {
         .unwrap();
     let mut w = World::new(&params, &s).unwrap();
     let (mut newton, mut fact, mut evals) = (0, 0, 0);
+    // FNV-1a over the bits of every call's reaction force and peak bond stress and of the
+    // final positions: equal fingerprints before and after a change that must keep the bits.
+    let mut fingerprint: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut mix = |v: f64| {
+        for b in v.to_bits().to_le_bytes() {
+            fingerprint = (fingerprint ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+        }
+    };
     for k in 1..=500 {
         let r = converged(w.equilibrate(1e-3 * k as f64 / 500.0, 1e-3).unwrap());
         newton += r.newton_iterations;
         fact += r.factorizations;
         evals += r.residual_evaluations;
+        let o = w.observables();
+        mix(o.reaction_force_n);
+        mix(o.peak_bond_stress_pa);
+    }
+    for x in &w.particles().position_m {
+        x.iter().for_each(|&c| mix(c));
     }
     println!(
         "{name}: F(1 mm) = {:.6} N; {newton} Newton iterations, {evals} residual evaluations, \
-         {fact} factorisations in 500 calls",
+         {fact} factorisations in 500 calls; fingerprint {fingerprint:016x}",
         w.observables().reaction_force_n
     );
 }

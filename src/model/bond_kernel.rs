@@ -351,6 +351,48 @@ impl BondKernel {
     }
 }
 
+impl BondKernel {
+    /// The loads of every intact bond at the given particle state, breaking none (the
+    /// quasi-static residual, which sums them in bond order itself): per bond the force on
+    /// j, the moment on i and the moment on j (N, N m) into `actions` (entries of broken
+    /// bonds untouched), and into `failing` whether it is past its strength (the failure
+    /// test of [`Self::accumulate`]). Both are resized to the bond count; `failing` is
+    /// reset. Single-threaded; the same bits as the scalar law (module docs).
+    pub(crate) fn trial_loads(
+        &mut self,
+        bonds: &mut Bonds,
+        position_m: &[Vector3<f64>],
+        orientation: &[UnitQuaternion<f64>],
+        actions: &mut Vec<[f64; 9]>,
+        failing: &mut Vec<bool>,
+    ) {
+        self.ensure(bonds, position_m.len());
+        let n = bonds.len();
+        actions.resize(n, [0.0; 9]);
+        failing.clear();
+        failing.resize(n, false);
+        if n == 0 {
+            return;
+        }
+        let state = State {
+            position_m,
+            orientation,
+            attach_j: &self.attach_j,
+            failure: &self.failure,
+        };
+        let mut sink = Trial { actions, failing };
+        // `intact` is only read: this sink does not break bonds.
+        run_path(
+            self.path(),
+            &self.blocks,
+            0,
+            &state,
+            &mut bonds.intact,
+            &mut sink,
+        );
+    }
+}
+
 /// The detected path, once per process.
 fn detected() -> KernelPath {
     static PATH: std::sync::OnceLock<KernelPath> = std::sync::OnceLock::new();
@@ -370,9 +412,14 @@ struct State<'a> {
 
 /// Where a bond's loads go.
 trait Sink {
+    /// Whether a failing bond breaks (the explicit step) or only is reported through
+    /// [`Sink::failing`] and carries its loads (the quasi-static residual).
+    const BREAKS: bool = true;
     /// Bond `k` (index within the run of blocks) between particles `i` and `j` carries `a`: force on
     /// j, moment on i, moment on j.
     fn put(&mut self, k: usize, i: usize, j: usize, a: [f64; 9]);
+    /// Bond `k` is past its strength (only called when not [`Sink::BREAKS`]).
+    fn failing(&mut self, _k: usize) {}
 }
 
 /// Serial: straight into the particles' accumulators.
@@ -401,6 +448,25 @@ impl Sink for Store<'_> {
     #[inline(always)]
     fn put(&mut self, k: usize, _i: usize, _j: usize, a: [f64; 9]) {
         self.actions[k] = a;
+    }
+}
+
+/// The quasi-static residual's sink: every intact bond's loads into the per-bond buffer,
+/// failing bonds flagged, none broken.
+struct Trial<'a> {
+    actions: &'a mut [[f64; 9]],
+    failing: &'a mut [bool],
+}
+
+impl Sink for Trial<'_> {
+    const BREAKS: bool = false;
+    #[inline(always)]
+    fn put(&mut self, k: usize, _i: usize, _j: usize, a: [f64; 9]) {
+        self.actions[k] = a;
+    }
+    #[inline(always)]
+    fn failing(&mut self, k: usize) {
+        self.failing[k] = true;
     }
 }
 
@@ -518,9 +584,12 @@ fn run<const N: usize, S: Sink>(
                     continue;
                 }
                 if out.fails[k] != 0 {
-                    // Breakage is permanent; a broken bond carries nothing from now on.
-                    intact[base + k] = false;
-                    continue;
+                    if S::BREAKS {
+                        // Breakage is permanent; a broken bond carries nothing from now on.
+                        intact[base + k] = false;
+                        continue;
+                    }
+                    sink.failing(base + k);
                 }
                 sink.put(
                     base + k,

@@ -255,7 +255,7 @@ pub struct World {
     overlap_warned: bool,
     /// The bond kernel's derived cache of the bonds (not state: rebuilt when needed).
     #[serde(skip)]
-    bond_kernel: BondKernel,
+    pub(super) bond_kernel: BondKernel,
     /// Scratch buffer of per-pair contact contributions, meaningful where
     /// `pair_touching` is set (not state).
     #[serde(skip)]

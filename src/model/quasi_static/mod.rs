@@ -136,7 +136,6 @@ use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::bond::fails;
 use super::particles::Constraint;
 use super::{ModelError, World};
 use linearize::left_jacobian;
@@ -332,6 +331,10 @@ struct Eval {
     pinned: Vec<bool>,
     /// Work buffers of the connected components.
     groups: Components,
+    /// Per bond: force on j, moment on i, moment on j (N, N m), and whether it is past its
+    /// strength (the bond kernel's output).
+    bond_actions: Vec<[f64; 9]>,
+    bond_failing: Vec<bool>,
 }
 
 /// Degrees-of-freedom layout of one call.
@@ -874,7 +877,17 @@ impl World {
                 groups.anchor(i);
             }
         }
-        // Bonds: the model's law.
+        // Bonds: the model's law, by the explicit solver's bond kernel (the same bits as
+        // `bond::deformation`, `local_loads` and `action`; its failure test is the squared
+        // form of `bond::fails`), summed here in bond order.
+        self.bond_kernel.trial_loads(
+            &mut self.bonds,
+            &self.particles.position_m,
+            &self.particles.orientation,
+            &mut e.bond_actions,
+            &mut e.bond_failing,
+        );
+        let p = &self.particles;
         let b = &self.bonds;
         e.failing = false;
         for k in 0..b.len() {
@@ -883,23 +896,14 @@ impl World {
                 continue;
             }
             groups.join(i, j);
-            let d = self.bond_deformation(k);
-            let loads = b.coefficients[k].local_loads(&d);
-            let s = loads.stresses(b.section[k].radius_m);
-            if fails(
-                &s,
-                b.compressive_strength_pa[k],
-                b.tensile_strength_pa[k],
-                b.shear_strength_pa[k],
-            ) {
-                e.failing = true;
-            }
-            let a = loads.action(&d.frame);
-            scale = scale.max(a.force_on_j_n.norm());
-            e.forces[i] -= a.force_on_j_n;
-            e.forces[j] += a.force_on_j_n;
-            e.torques[i] += a.moment_on_i_n_m;
-            e.torques[j] += a.moment_on_j_n_m;
+            e.failing |= e.bond_failing[k];
+            let a = &e.bond_actions[k];
+            let force_on_j_n = Vector3::new(a[0], a[1], a[2]);
+            scale = scale.max(force_on_j_n.norm());
+            e.forces[i] -= force_on_j_n;
+            e.forces[j] += force_on_j_n;
+            e.torques[i] += Vector3::new(a[3], a[4], a[5]);
+            e.torques[j] += Vector3::new(a[6], a[7], a[8]);
             if let Some(lu) = lu.as_deref_mut() {
                 let mut jac = linearize::bond_jacobian(&self.bond_geometry(k), &b.coefficients[k]);
                 // Spatial rotation increments -> unknowns theta: columns times J_l(theta).
