@@ -85,6 +85,13 @@ pub struct BlockLu {
     lk: Vec<Block>,
     uk: Vec<Block>,
     y: Vec<f64>,
+    /// The factors packed for the triangular solves: per position its factored pivot
+    /// block, and per entry of `adj` the block L(j, k) and the block U(k, j), each
+    /// transposed (column-major), so that a block times a vector runs down contiguous
+    /// columns (vectorised over the rows; every row sums its products in the same order).
+    diag: Vec<Block>,
+    lt: Vec<Block>,
+    ut: Vec<Block>,
     translational_stiffness_n_m: f64,
     factored: bool,
 }
@@ -195,6 +202,21 @@ impl BlockLu {
         if !(u_max.is_finite() && u_max <= MAX_GROWTH * a_max) {
             return false;
         }
+        self.diag.clear();
+        self.diag
+            .extend((0..n).map(|k| self.val[self.loc[k * n + k] as usize]));
+        self.lt.clear();
+        self.lt.extend(
+            self.lower_slot
+                .iter()
+                .map(|&s| transposed(&self.val[s as usize])),
+        );
+        self.ut.clear();
+        self.ut.extend(
+            self.upper_slot
+                .iter()
+                .map(|&s| transposed(&self.val[s as usize])),
+        );
         self.factored = true;
         true
     }
@@ -307,72 +329,114 @@ impl BlockLu {
         if !self.factored {
             return;
         }
-        let n = self.n;
-        let y = &mut self.y;
-        for k in 0..n {
-            let b = self.order[k] as usize;
-            y[6 * k..6 * k + 6].copy_from_slice(&rhs[6 * b..6 * b + 6]);
+        let f = Packed {
+            order: &self.order,
+            diag: &self.diag,
+            piv: &self.piv,
+            adj_start: &self.adj_start,
+            adj: &self.adj,
+            lt: &self.lt,
+            ut: &self.ut,
+        };
+        solve_packed(&f, &mut self.y, rhs);
+    }
+}
+
+/// The packed factors of [`BlockLu`] a solve reads.
+struct Packed<'a> {
+    order: &'a [u32],
+    diag: &'a [Block],
+    piv: &'a [[u8; 6]],
+    adj_start: &'a [usize],
+    adj: &'a [u32],
+    lt: &'a [Block],
+    ut: &'a [Block],
+}
+
+/// The block of `b` transposed (row-major <-> column-major).
+fn transposed(b: &Block) -> Block {
+    std::array::from_fn(|k| b[6 * (k % 6) + k / 6])
+}
+
+/// Six entries of `y` from block `k` on.
+#[inline(always)]
+fn six(y: &[f64], k: usize) -> [f64; 6] {
+    let mut v = [0.0; 6];
+    v.copy_from_slice(&y[6 * k..6 * k + 6]);
+    v
+}
+
+/// out -= A x for a 6x6 block A given transposed in `t`; each row sums its products from
+/// column 0 up, starting from zero, and is then subtracted (the order of the row-major
+/// loop `v = 0; v += a_rc x_c; out_r -= v`).
+#[inline(always)]
+fn sub_matvec(t: &Block, x: &[f64; 6], out: &mut [f64]) {
+    let mut v = [0.0f64; 6];
+    for c in 0..6 {
+        let xc = x[c];
+        let col = &t[6 * c..6 * c + 6];
+        for r in 0..6 {
+            v[r] += col[r] * xc;
         }
-        // Forward: y_k = L_k^-1 P_k y_k, then y_j -= L(j, k) y_k for the later j.
-        for k in 0..n {
-            let d = &self.val[self.loc[k * n + k] as usize];
-            let mut yk = [0.0; 6];
-            yk.copy_from_slice(&y[6 * k..6 * k + 6]);
-            let piv = &self.piv[k];
-            for r in 0..6 {
-                yk.swap(r, piv[r] as usize);
-            }
-            for r in 1..6 {
-                let mut v = yk[r];
-                for c in 0..r {
-                    v -= d[6 * r + c] * yk[c];
-                }
-                yk[r] = v;
-            }
-            y[6 * k..6 * k + 6].copy_from_slice(&yk);
-            for m in self.adj_start[k]..self.adj_start[k + 1] {
-                let j = self.adj[m] as usize;
-                let l = &self.val[self.lower_slot[m] as usize];
-                let yj = &mut y[6 * j..6 * j + 6];
-                for r in 0..6 {
-                    let mut v = 0.0;
-                    for c in 0..6 {
-                        v += l[6 * r + c] * yk[c];
-                    }
-                    yj[r] -= v;
-                }
-            }
+    }
+    for (o, v) in out[..6].iter_mut().zip(v) {
+        *o -= v;
+    }
+}
+
+/// The two block triangular solves with the packed factors `f`: `y` the work vector (6 per
+/// position), `rhs` the right-hand side in, the solution out. Compiled also for AVX2 (no
+/// FMA: the same operations, the same bits), chosen at run time.
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+fn solve_packed<'a>(f: &Packed<'a>, y: &mut [f64], rhs: &mut [f64]) {
+    let n = f.order.len();
+    for k in 0..n {
+        let b = f.order[k] as usize;
+        y[6 * k..6 * k + 6].copy_from_slice(&rhs[6 * b..6 * b + 6]);
+    }
+    // Forward: y_k = L_k^-1 P_k y_k, then y_j -= L(j, k) y_k for the later j.
+    for k in 0..n {
+        let d = &f.diag[k];
+        let mut yk = six(y, k);
+        let piv = &f.piv[k];
+        for r in 0..6 {
+            yk.swap(r, piv[r] as usize);
         }
-        // Backward: x_k = U_k^-1 (y_k - sum_j U(k, j) x_j).
-        for k in (0..n).rev() {
-            let mut yk = [0.0; 6];
-            yk.copy_from_slice(&y[6 * k..6 * k + 6]);
-            for m in self.adj_start[k]..self.adj_start[k + 1] {
-                let j = self.adj[m] as usize;
-                let u = &self.val[self.upper_slot[m] as usize];
-                let xj = &y[6 * j..6 * j + 6];
-                for r in 0..6 {
-                    let mut v = 0.0;
-                    for c in 0..6 {
-                        v += u[6 * r + c] * xj[c];
-                    }
-                    yk[r] -= v;
-                }
+        for r in 1..6 {
+            let mut v = yk[r];
+            for c in 0..r {
+                v -= d[6 * r + c] * yk[c];
             }
-            let d = &self.val[self.loc[k * n + k] as usize];
-            for r in (0..6).rev() {
-                let mut v = yk[r];
-                for c in r + 1..6 {
-                    v -= d[6 * r + c] * yk[c];
-                }
-                yk[r] = v / d[7 * r];
+            yk[r] = v;
+        }
+        y[6 * k..6 * k + 6].copy_from_slice(&yk);
+        let (s, e) = (f.adj_start[k], f.adj_start[k + 1]);
+        for (&j, l) in f.adj[s..e].iter().zip(&f.lt[s..e]) {
+            let j = j as usize;
+            sub_matvec(l, &yk, &mut y[6 * j..6 * j + 6]);
+        }
+    }
+    // Backward: x_k = U_k^-1 (y_k - sum_j U(k, j) x_j).
+    for k in (0..n).rev() {
+        let mut yk = six(y, k);
+        let (s, e) = (f.adj_start[k], f.adj_start[k + 1]);
+        for (&j, u) in f.adj[s..e].iter().zip(&f.ut[s..e]) {
+            let xj = six(y, j as usize);
+            sub_matvec(u, &xj, &mut yk);
+        }
+        let d = &f.diag[k];
+        for r in (0..6).rev() {
+            let mut v = yk[r];
+            for c in r + 1..6 {
+                v -= d[6 * r + c] * yk[c];
             }
-            y[6 * k..6 * k + 6].copy_from_slice(&yk);
+            yk[r] = v / d[7 * r];
         }
-        for k in 0..n {
-            let b = self.order[k] as usize;
-            rhs[6 * b..6 * b + 6].copy_from_slice(&y[6 * k..6 * k + 6]);
-        }
+        y[6 * k..6 * k + 6].copy_from_slice(&yk);
+    }
+    for k in 0..n {
+        let b = f.order[k] as usize;
+        rhs[6 * b..6 * b + 6].copy_from_slice(&y[6 * k..6 * k + 6]);
     }
 }
 
