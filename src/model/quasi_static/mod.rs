@@ -229,6 +229,8 @@ pub struct Cache {
     last_free: Vec<usize>,
     /// Secant pairs correcting the kept factorisation (module `secant`).
     secant: secant::Secant,
+    /// Newton's work buffers.
+    work: Work,
 }
 
 impl Cache {
@@ -299,6 +301,23 @@ impl std::fmt::Debug for Cache {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str("quasi_static::Cache")
     }
+}
+
+/// Newton's work buffers (not state), kept in the [`Cache`] across calls: the increment,
+/// the step, the trial increment, the last residual (6 per free particle), the weights of
+/// the residual norm and their inverses (for the radii `weights_for`), the residual norms
+/// of the iterations, and the evaluation that assembles a tangent.
+#[derive(Default)]
+struct Work {
+    du: Vec<f64>,
+    step: Vec<f64>,
+    trial: Vec<f64>,
+    r_old: Vec<f64>,
+    w: Vec<f64>,
+    inv_w: Vec<f64>,
+    weights_for: Vec<f64>,
+    history: Vec<f64>,
+    tangent: Eval,
 }
 
 /// The committed state an increment starts from.
@@ -619,15 +638,46 @@ impl World {
         e: &mut Eval,
         report: &mut QuasiStaticReport,
     ) -> Attempt {
+        let mut work = std::mem::take(&mut cache.work);
+        let attempt = self.newton_with(cache, &mut work, layout, c, u_m, h_s, e, report);
+        cache.work = work;
+        attempt
+    }
+
+    /// [`Self::newton`] with its work buffers `work` (kept in the cache across calls).
+    #[allow(clippy::too_many_arguments)]
+    fn newton_with(
+        &mut self,
+        cache: &mut Cache,
+        work: &mut Work,
+        layout: &Layout,
+        c: &Committed,
+        u_m: f64,
+        h_s: f64,
+        e: &mut Eval,
+        report: &mut QuasiStaticReport,
+    ) -> Attempt {
+        let Work {
+            du,
+            step,
+            trial,
+            r_old,
+            w,
+            inv_w,
+            weights_for,
+            history,
+            tangent,
+        } = work;
         let n = 6 * layout.free.len();
         let du_platen = u_m - c.u_m;
         // Predictor: the path through the committed state and the last converged increments
         // extrapolated to this platen increment, by the Lagrange polynomial in the platen
         // displacement through those points (module docs, "Newton strategy").
-        let mut du = vec![0.0; n];
+        du.resize(n, 0.0);
         if cache.last_free == layout.free {
-            predict(&cache.increments, n, du_platen, &mut du);
+            predict(&cache.increments, n, du_platen, du);
         } else {
+            du.fill(0.0);
             cache.secant.clear();
         }
         let r_p = layout.radius_m.iter().cloned().fold(0.0, f64::max);
@@ -640,31 +690,37 @@ impl World {
             w.evaluate(layout, c, du, h_s, e, lu);
             evals.set(evals.get() + 1);
         };
-        eval_at(self, &du, e, None);
+        eval_at(self, du, e, None);
         // Pinned particles keep their committed state.
         for (k, &pinned) in e.pinned.iter().enumerate() {
             if pinned {
                 du[6 * k..6 * k + 6].fill(0.0);
             }
         }
-        let mut step = vec![0.0; n];
-        let mut trial = vec![0.0; n];
-        let mut r_old = vec![0.0; n];
-        // Weights of the residual norm (torques over the particle radius).
-        let w: Vec<f64> = (0..n)
-            .map(|k| {
+        // (Each is written in full before it is read.)
+        for v in [&mut *step, &mut *trial, &mut *r_old] {
+            v.resize(n, 0.0);
+        }
+        // Weights of the residual norm (torques over the particle radius), kept while the
+        // free particles' radii are the same.
+        if *weights_for != layout.radius_m {
+            weights_for.clone_from(&layout.radius_m);
+            w.clear();
+            w.extend((0..n).map(|k| {
                 if k % 6 < 3 {
                     1.0
                 } else {
                     1.0 / layout.radius_m[k / 6]
                 }
-            })
-            .collect();
-        let inv_w: Vec<f64> = w.iter().map(|v| 1.0 / v).collect();
+            }));
+            inv_w.clear();
+            inv_w.extend(w.iter().map(|v| 1.0 / v));
+        }
+        let (w, inv_w) = (&w[..], &inv_w[..]);
         let mut fresh = false;
         let mut need_refactor = !cache.is_factored(n) || cache.prefers_current_tangent();
         let mut last_energy = f64::INFINITY;
-        let mut history: Vec<f64> = Vec::with_capacity(MAX_ITERATIONS as usize + 1);
+        history.clear();
         for it in 0..=MAX_ITERATIONS {
             history.push(e.norm_n);
             let k_n_m = cache.translational_stiffness_n_m();
@@ -679,7 +735,7 @@ impl World {
             let small = e.norm_n <= tol_r;
             if small && (last_energy <= tol_e || e.norm_n <= 1e-3 * tol_r) {
                 report.residual_evaluations += evals.get();
-                return converged_at(cache, layout, &du, du_platen);
+                return converged_at(cache, layout, du, du_platen);
             }
             // Fail fast: a non-finite residual, or no progress over the last
             // STAGNATION_ITERATIONS iterations (module docs, "Newton strategy").
@@ -693,9 +749,8 @@ impl World {
             loop {
                 attempts += 1;
                 if need_refactor {
-                    let mut t = Eval::default();
                     let t0 = Instant::now();
-                    eval_at(self, &du, &mut t, Some(&mut cache.lu));
+                    eval_at(self, du, tangent, Some(&mut cache.lu));
                     report.tangent_time_s += t0.elapsed().as_secs_f64();
                     let ok = cache.factor(report);
                     if !ok {
@@ -713,20 +768,20 @@ impl World {
                 // The step H r with the secant-corrected inverse (module `secant`).
                 let secant_used = cache.secant.len() > 0;
                 if secant_used {
-                    cache.secant.project(&e.r, &w, &inv_w, &mut step);
+                    cache.secant.project(&e.r, w, inv_w, step);
                 } else {
                     step.clone_from(&e.r);
                 }
-                zero_pinned(&e.pinned, &mut step);
+                zero_pinned(&e.pinned, step);
                 let t0 = Instant::now();
                 // With the residual within tolerance the solve only has to tell whether
                 // the correction's energy is (sparse::CHECK_TOLERANCE).
                 cache.lu.set_check_only(small);
-                cache.solve(&mut step, report);
+                cache.solve(step, report);
                 report.solve_time_s += t0.elapsed().as_secs_f64();
                 if secant_used {
-                    cache.secant.correct(&mut step);
-                    zero_pinned(&e.pinned, &mut step);
+                    cache.secant.correct(step);
+                    zero_pinned(&e.pinned, step);
                 }
                 let energy = step.iter().zip(&e.r).map(|(a, b)| a * b).sum::<f64>().abs();
                 if small && energy <= tol_e {
@@ -734,7 +789,7 @@ impl World {
                     // negligible energy: converged at the current iterate (the world holds
                     // it and `e` its evaluation).
                     report.residual_evaluations += evals.get();
-                    return converged_at(cache, layout, &du, du_platen);
+                    return converged_at(cache, layout, du, du_platen);
                 }
                 let norm_old = e.norm_n;
                 r_old.clone_from(&e.r);
@@ -745,7 +800,7 @@ impl World {
                         trial[k] = du[k] + alpha * step[k];
                     }
                     let mut t = std::mem::take(e);
-                    eval_at(self, &trial, &mut t, None);
+                    eval_at(self, trial, &mut t, None);
                     *e = t;
                     if e.norm_n < norm_old || e.norm_n <= tol_r {
                         accepted = true;
@@ -761,7 +816,7 @@ impl World {
                     // step without the secant pairs if it had them, else refactor at the
                     // current iterate and retry.
                     let mut t = std::mem::take(e);
-                    eval_at(self, &du, &mut t, None);
+                    eval_at(self, du, &mut t, None);
                     *e = t;
                     if secant_used {
                         cache.secant.clear();
@@ -773,8 +828,8 @@ impl World {
                 for k in 0..n {
                     step[k] = trial[k] - du[k];
                 }
-                cache.secant.push(&step, &r_old, &e.r, &w);
-                du.clone_from(&trial);
+                cache.secant.push(step, r_old, &e.r, w);
+                du.clone_from(trial);
                 last_energy = alpha * energy;
                 let rate = e.norm_n / norm_old;
                 fresh = false;

@@ -57,13 +57,17 @@ pub struct Secant {
     kept: Vec<bool>,
 }
 
-/// Dot product with four partial sums (vectorises; the order is fixed, so results are
-/// reproducible).
+/// Dot product of equally long slices with four partial sums (partial sum k takes the
+/// entries k, k + 4, ...; the order is fixed, so results are reproducible). Compiled also
+/// for AVX2 (no FMA: the same operations, the same bits), chosen at run time.
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len(), "dot of slices of different lengths");
     let mut acc = [0.0f64; 4];
     let (ca, cb) = (a.chunks_exact(4), b.chunks_exact(4));
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
+        let (x, y): (&[f64; 4], &[f64; 4]) = (x.try_into().unwrap(), y.try_into().unwrap());
         for k in 0..4 {
             acc[k] += x[k] * y[k];
         }
