@@ -362,6 +362,12 @@ struct Layout {
     /// Free index per particle, `u32::MAX` for a held one.
     index: Vec<u32>,
     radius_m: Vec<f64>,
+    /// The connected components through intact bonds (fixed within a call: the
+    /// quasi-static solver breaks no bond), as a union-find forest of depth one: per
+    /// particle the root of its component, and per root the component's size. Every
+    /// evaluation starts its components from these and joins only the contacts.
+    bond_root: Vec<u32>,
+    bond_size: Vec<u32>,
 }
 
 impl Layout {
@@ -506,10 +512,21 @@ impl World {
                 free.push(i);
             }
         }
+        let b = &self.bonds;
+        let mut groups = Components::default();
+        groups.reset(p.len());
+        for k in 0..b.len() {
+            if b.intact[k] {
+                groups.join(b.ends[k].0 as usize, b.ends[k].1 as usize);
+            }
+        }
+        let bond_root = (0..p.len()).map(|i| groups.root(i) as u32).collect();
         Layout {
             radius_m: free.iter().map(|&i| p.radius_m[i]).collect(),
             free,
             index,
+            bond_root,
+            bond_size: groups.size,
         }
     }
 
@@ -926,7 +943,7 @@ impl World {
         // Connected components through intact bonds and active contacts, and whether each is
         // anchored (a platen contact or a held particle): the singular-case rule.
         let mut groups = std::mem::take(&mut e.groups);
-        groups.reset(n_p);
+        groups.reset_to(&layout.bond_root, &layout.bond_size);
         for i in 0..n_p {
             if p.constraint[i] != Constraint::Free {
                 groups.anchor(i);
@@ -950,7 +967,7 @@ impl World {
             if !b.intact[k] {
                 continue;
             }
-            groups.join(i, j);
+            // (Joined in `groups` already: `Layout::bond_root`.)
             e.failing |= e.bond_failing[k];
             let a = &e.bond_actions[k];
             let force_on_j_n = Vector3::new(a[0], a[1], a[2]);
@@ -1034,12 +1051,18 @@ impl World {
             let platen_v = -Vector3::z() * self.platens.velocity_m_s;
             let dplaten_top = -Vector3::z() * (self.platens.displacement_m - c.u_m);
             for i in 0..n_p {
-                let mut pair = self.platen_contact_pair(i);
-                pair.beta = 0.0;
                 let r = p.radius_m[i];
                 let z = p.position_m[i].z;
                 let ob = bottom_z - (z - r);
                 let ot = (z + r) - top_z;
+                if ob <= 0.0 && ot <= 0.0 {
+                    // Touching neither platen (the loop below would do just this).
+                    e.bottom_history[i] = Vector3::zeros();
+                    e.top_history[i] = Vector3::zeros();
+                    continue;
+                }
+                let mut pair = self.platen_contact_pair(i);
+                pair.beta = 0.0;
                 for (overlap, nz, vp, dplaten, plane, hist) in [
                     (
                         ob,
@@ -1173,6 +1196,17 @@ impl Components {
         self.size.resize(n, 1);
         self.anchored.clear();
         self.anchored.resize(n, false);
+    }
+
+    /// The components of a forest `parent` with the sizes `size` of its roots, none
+    /// anchored (buffers reused).
+    fn reset_to(&mut self, parent: &[u32], size: &[u32]) {
+        self.parent.clear();
+        self.parent.extend_from_slice(parent);
+        self.size.clear();
+        self.size.extend_from_slice(size);
+        self.anchored.clear();
+        self.anchored.resize(parent.len(), false);
     }
 
     fn root(&mut self, mut i: usize) -> usize {
