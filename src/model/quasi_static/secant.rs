@@ -68,9 +68,12 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     let (ra, rb) = (ca.remainder(), cb.remainder());
     for (x, y) in ca.zip(cb) {
         let (x, y): (&[f64; 4], &[f64; 4]) = (x.try_into().unwrap(), y.try_into().unwrap());
-        for k in 0..4 {
-            acc[k] += x[k] * y[k];
-        }
+        acc = [
+            acc[0] + x[0] * y[0],
+            acc[1] + x[1] * y[1],
+            acc[2] + x[2] * y[2],
+            acc[3] + x[3] * y[3],
+        ];
     }
     let mut sum = (acc[0] + acc[1]) + (acc[2] + acc[3]);
     for (x, y) in ra.iter().zip(rb) {
