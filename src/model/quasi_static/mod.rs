@@ -19,13 +19,16 @@
 //! # Residual (one implementation of each law)
 //! The residual is the sum of forces and torques on each free particle, from the model's own
 //! laws: `bond::deformation`, `BeamCoefficients::local_loads`, `LocalLoads::action` for the
-//! bonds, and `ContactPair::evaluate` through the world's `particle_contact` and
-//! `platen_contact_pair` for the contacts, with the dashpots off (`beta = 0`), the particle
-//! velocities set to (trial increment) / h, `dt_s = h` (h the increment's duration, or 1 s
-//! for a zero duration), and the committed tangential histories: `evaluate` then gives the
-//! trial history and the Coulomb return mapping exactly as in the explicit solver. Gravity,
-//! external loads and the rolling friction option as in the explicit force loop; no global
-//! damping. Histories are committed only when an increment has converged.
+//! bonds (evaluated by the explicit solver's bond kernel, `BondKernel::trial_loads`: the
+//! same generic code in lanes, the same bits, no bond broken; its failure test is the
+//! squared form of `bond::fails`), and `ContactPair::evaluate` through the world's
+//! `particle_contact` and `platen_contact_pair` for the contacts, with the dashpots off
+//! (`beta = 0`), the particle velocities set to (trial increment) / h, `dt_s = h` (h the
+//! increment's duration, or 1 s for a zero duration), and the committed tangential
+//! histories: `evaluate` then gives the trial history and the Coulomb return mapping
+//! exactly as in the explicit solver. Gravity, external loads and the rolling friction
+//! option as in the explicit force loop; no global damping. Histories are committed only
+//! when an increment has converged.
 //!
 //! # Tangent
 //! The exact derivative of that residual, by forward-mode dual numbers (module `dual`) over
