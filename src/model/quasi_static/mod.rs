@@ -19,16 +19,19 @@
 //! # Residual (one implementation of each law)
 //! The residual is the sum of forces and torques on each free particle, from the model's own
 //! laws: `bond::deformation`, `BeamCoefficients::local_loads`, `LocalLoads::action` for the
-//! bonds, and `ContactPair::evaluate` through the world's `particle_contact` and
-//! `platen_contact_pair` for the contacts, with the dashpots off (`beta = 0`), the particle
-//! velocities set to (trial increment) / h, `dt_s = h` (h the increment's duration, or 1 s
-//! for a zero duration), and the committed tangential histories: `evaluate` then gives the
-//! trial history and the Coulomb return mapping exactly as in the explicit solver. Gravity,
-//! external loads and the rolling friction option as in the explicit force loop; no global
-//! damping. Histories are committed only when an increment has converged; a neighbour list
-//! rebuilt at a trial state takes every pair's history from the committed list (by pair), so
-//! a trial that moved a pair out of reach and was rejected loses no history, and a failed
-//! attempt restores the committed list.
+//! bonds (evaluated by the explicit solver's bond kernel, `BondKernel::trial_loads`: the
+//! same generic code in lanes, the same bits, no bond broken; its failure test is the
+//! squared form of `bond::fails`), and `ContactPair::evaluate` through the world's
+//! `particle_contact` and `platen_contact_pair` for the contacts, with the dashpots off
+//! (`beta = 0`), the particle velocities set to (trial increment) / h, `dt_s = h` (h the
+//! increment's duration, or 1 s for a zero duration), and the committed tangential
+//! histories: `evaluate` then gives the trial history and the Coulomb return mapping
+//! exactly as in the explicit solver. Gravity, external loads and the rolling friction
+//! option as in the explicit force loop; no global damping. Histories are committed only
+//! when an increment has converged; a neighbour list rebuilt at a trial state takes every
+//! pair's history from the committed list (by pair), so a trial that moved a pair out of
+//! reach and was rejected loses no history, and a failed attempt restores the committed
+//! list.
 //!
 //! # Tangent
 //! The exact derivative of that residual, by forward-mode dual numbers (module `dual`) over
@@ -182,7 +185,6 @@ use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
-use super::bond::fails;
 use super::neighbor::NeighborList;
 use super::particles::Constraint;
 use super::{ModelError, World};
@@ -281,6 +283,8 @@ pub struct Cache {
     last_free: Vec<usize>,
     /// Secant pairs correcting the kept factorisation (module `secant`).
     secant: secant::Secant,
+    /// Newton's work buffers.
+    work: Work,
 }
 
 impl Cache {
@@ -353,6 +357,23 @@ impl std::fmt::Debug for Cache {
     }
 }
 
+/// Newton's work buffers (not state), kept in the [`Cache`] across calls: the increment,
+/// the step, the trial increment, the last residual (6 per free particle), the weights of
+/// the residual norm and their inverses (for the radii `weights_for`), the residual norms
+/// of the iterations, and the evaluation that assembles a tangent.
+#[derive(Default)]
+struct Work {
+    du: Vec<f64>,
+    step: Vec<f64>,
+    trial: Vec<f64>,
+    r_old: Vec<f64>,
+    w: Vec<f64>,
+    inv_w: Vec<f64>,
+    weights_for: Vec<f64>,
+    history: Vec<f64>,
+    tangent: Eval,
+}
+
 /// The committed state an increment starts from.
 #[derive(Clone)]
 struct Committed {
@@ -387,6 +408,10 @@ struct Eval {
     pinned: Vec<bool>,
     /// Work buffers of the connected components.
     groups: Components,
+    /// Per bond: force on j, moment on i, moment on j (N, N m), and whether it is past its
+    /// strength (the bond kernel's output).
+    bond_actions: Vec<[f64; 9]>,
+    bond_failing: Vec<bool>,
 }
 
 /// Degrees-of-freedom layout of one call.
@@ -395,6 +420,12 @@ struct Layout {
     /// Free index per particle, `u32::MAX` for a held one.
     index: Vec<u32>,
     radius_m: Vec<f64>,
+    /// The connected components through intact bonds (fixed within a call: the
+    /// quasi-static solver breaks no bond), as a union-find forest of depth one: per
+    /// particle the root of its component, and per root the component's size. Every
+    /// evaluation starts its components from these and joins only the contacts.
+    bond_root: Vec<u32>,
+    bond_size: Vec<u32>,
 }
 
 impl Layout {
@@ -539,10 +570,21 @@ impl World {
                 free.push(i);
             }
         }
+        let b = &self.bonds;
+        let mut groups = Components::default();
+        groups.reset(p.len());
+        for k in 0..b.len() {
+            if b.intact[k] {
+                groups.join(b.ends[k].0 as usize, b.ends[k].1 as usize);
+            }
+        }
+        let bond_root = (0..p.len()).map(|i| groups.root(i) as u32).collect();
         Layout {
             radius_m: free.iter().map(|&i| p.radius_m[i]).collect(),
             free,
             index,
+            bond_root,
+            bond_size: groups.size,
         }
     }
 
@@ -815,15 +857,46 @@ impl World {
         e: &mut Eval,
         report: &mut QuasiStaticReport,
     ) -> Attempt {
+        let mut work = std::mem::take(&mut cache.work);
+        let attempt = self.newton_with(cache, &mut work, layout, c, u_m, h_s, e, report);
+        cache.work = work;
+        attempt
+    }
+
+    /// [`Self::newton`] with its work buffers `work` (kept in the cache across calls).
+    #[allow(clippy::too_many_arguments)]
+    fn newton_with(
+        &mut self,
+        cache: &mut Cache,
+        work: &mut Work,
+        layout: &Layout,
+        c: &Committed,
+        u_m: f64,
+        h_s: f64,
+        e: &mut Eval,
+        report: &mut QuasiStaticReport,
+    ) -> Attempt {
+        let Work {
+            du,
+            step,
+            trial,
+            r_old,
+            w,
+            inv_w,
+            weights_for,
+            history,
+            tangent,
+        } = work;
         let n = 6 * layout.free.len();
         let du_platen = u_m - c.u_m;
         // Predictor: the path through the committed state and the last converged increments
         // extrapolated to this platen increment, by the Lagrange polynomial in the platen
         // displacement through those points (module docs, "Newton strategy").
-        let mut du = vec![0.0; n];
+        du.resize(n, 0.0);
         if cache.last_free == layout.free {
-            predict(&cache.increments, n, du_platen, &mut du);
+            predict(&cache.increments, n, du_platen, du);
         } else {
+            du.fill(0.0);
             cache.secant.clear();
         }
         let r_p = layout.radius_m.iter().cloned().fold(0.0, f64::max);
@@ -836,31 +909,37 @@ impl World {
             w.evaluate(layout, c, du, h_s, e, lu);
             evals.set(evals.get() + 1);
         };
-        eval_at(self, &du, e, None);
+        eval_at(self, du, e, None);
         // Pinned particles keep their committed state.
         for (k, &pinned) in e.pinned.iter().enumerate() {
             if pinned {
                 du[6 * k..6 * k + 6].fill(0.0);
             }
         }
-        let mut step = vec![0.0; n];
-        let mut trial = vec![0.0; n];
-        let mut r_old = vec![0.0; n];
-        // Weights of the residual norm (torques over the particle radius).
-        let w: Vec<f64> = (0..n)
-            .map(|k| {
+        // (Each is written in full before it is read.)
+        for v in [&mut *step, &mut *trial, &mut *r_old] {
+            v.resize(n, 0.0);
+        }
+        // Weights of the residual norm (torques over the particle radius), kept while the
+        // free particles' radii are the same.
+        if *weights_for != layout.radius_m {
+            weights_for.clone_from(&layout.radius_m);
+            w.clear();
+            w.extend((0..n).map(|k| {
                 if k % 6 < 3 {
                     1.0
                 } else {
                     1.0 / layout.radius_m[k / 6]
                 }
-            })
-            .collect();
-        let inv_w: Vec<f64> = w.iter().map(|v| 1.0 / v).collect();
+            }));
+            inv_w.clear();
+            inv_w.extend(w.iter().map(|v| 1.0 / v));
+        }
+        let (w, inv_w) = (&w[..], &inv_w[..]);
         let mut fresh = false;
         let mut need_refactor = !cache.is_factored(n) || cache.prefers_current_tangent();
         let mut last_energy = f64::INFINITY;
-        let mut history: Vec<f64> = Vec::with_capacity(MAX_ITERATIONS as usize + 1);
+        history.clear();
         for it in 0..=MAX_ITERATIONS {
             history.push(e.norm_n);
             let k_n_m = cache.translational_stiffness_n_m();
@@ -875,7 +954,7 @@ impl World {
             let small = e.norm_n <= tol_r;
             if small && (last_energy <= tol_e || e.norm_n <= 1e-3 * tol_r) {
                 report.residual_evaluations += evals.get();
-                return converged_at(cache, layout, &du, du_platen);
+                return converged_at(cache, layout, du, du_platen);
             }
             // Fail fast: a non-finite residual, or no progress over the last
             // STAGNATION_ITERATIONS iterations (module docs, "Newton strategy").
@@ -889,9 +968,8 @@ impl World {
             loop {
                 attempts += 1;
                 if need_refactor {
-                    let mut t = Eval::default();
                     let t0 = Instant::now();
-                    eval_at(self, &du, &mut t, Some(&mut cache.lu));
+                    eval_at(self, du, tangent, Some(&mut cache.lu));
                     report.tangent_time_s += t0.elapsed().as_secs_f64();
                     let ok = cache.factor(report);
                     if !ok {
@@ -909,20 +987,20 @@ impl World {
                 // The step H r with the secant-corrected inverse (module `secant`).
                 let secant_used = cache.secant.len() > 0;
                 if secant_used {
-                    cache.secant.project(&e.r, &w, &inv_w, &mut step);
+                    cache.secant.project(&e.r, w, inv_w, step);
                 } else {
                     step.clone_from(&e.r);
                 }
-                zero_pinned(&e.pinned, &mut step);
+                zero_pinned(&e.pinned, step);
                 let t0 = Instant::now();
                 // With the residual within tolerance the solve only has to tell whether
                 // the correction's energy is (sparse::CHECK_TOLERANCE).
                 cache.lu.set_check_only(small);
-                cache.solve(&mut step, report);
+                cache.solve(step, report);
                 report.solve_time_s += t0.elapsed().as_secs_f64();
                 if secant_used {
-                    cache.secant.correct(&mut step);
-                    zero_pinned(&e.pinned, &mut step);
+                    cache.secant.correct(step);
+                    zero_pinned(&e.pinned, step);
                 }
                 let energy = step.iter().zip(&e.r).map(|(a, b)| a * b).sum::<f64>().abs();
                 if small && energy <= tol_e {
@@ -930,7 +1008,7 @@ impl World {
                     // negligible energy: converged at the current iterate (the world holds
                     // it and `e` its evaluation).
                     report.residual_evaluations += evals.get();
-                    return converged_at(cache, layout, &du, du_platen);
+                    return converged_at(cache, layout, du, du_platen);
                 }
                 let norm_old = e.norm_n;
                 r_old.clone_from(&e.r);
@@ -941,7 +1019,7 @@ impl World {
                         trial[k] = du[k] + alpha * step[k];
                     }
                     let mut t = std::mem::take(e);
-                    eval_at(self, &trial, &mut t, None);
+                    eval_at(self, trial, &mut t, None);
                     *e = t;
                     if e.norm_n < norm_old || e.norm_n <= tol_r {
                         accepted = true;
@@ -957,7 +1035,7 @@ impl World {
                     // step without the secant pairs if it had them, else refactor at the
                     // current iterate and retry.
                     let mut t = std::mem::take(e);
-                    eval_at(self, &du, &mut t, None);
+                    eval_at(self, du, &mut t, None);
                     *e = t;
                     if secant_used {
                         cache.secant.clear();
@@ -969,8 +1047,8 @@ impl World {
                 for k in 0..n {
                     step[k] = trial[k] - du[k];
                 }
-                cache.secant.push(&step, &r_old, &e.r, &w);
-                du.clone_from(&trial);
+                cache.secant.push(step, r_old, &e.r, w);
+                du.clone_from(trial);
                 last_energy = alpha * energy;
                 let rate = e.norm_n / norm_old;
                 fresh = false;
@@ -1066,13 +1144,23 @@ impl World {
         // Connected components through intact bonds and active contacts, and whether each is
         // anchored (a platen contact or a held particle): the singular-case rule.
         let mut groups = std::mem::take(&mut e.groups);
-        groups.reset(n_p);
+        groups.reset_to(&layout.bond_root, &layout.bond_size);
         for i in 0..n_p {
             if p.constraint[i] != Constraint::Free {
                 groups.anchor(i);
             }
         }
-        // Bonds: the model's law.
+        // Bonds: the model's law, by the explicit solver's bond kernel (the same bits as
+        // `bond::deformation`, `local_loads` and `action`; its failure test is the squared
+        // form of `bond::fails`), summed here in bond order.
+        self.bond_kernel.trial_loads(
+            &mut self.bonds,
+            &self.particles.position_m,
+            &self.particles.orientation,
+            &mut e.bond_actions,
+            &mut e.bond_failing,
+        );
+        let p = &self.particles;
         let b = &self.bonds;
         e.failing = false;
         for k in 0..b.len() {
@@ -1080,24 +1168,15 @@ impl World {
             if !b.intact[k] {
                 continue;
             }
-            groups.join(i, j);
-            let d = self.bond_deformation(k);
-            let loads = b.coefficients[k].local_loads(&d);
-            let s = loads.stresses(b.section[k].radius_m);
-            if fails(
-                &s,
-                b.compressive_strength_pa[k],
-                b.tensile_strength_pa[k],
-                b.shear_strength_pa[k],
-            ) {
-                e.failing = true;
-            }
-            let a = loads.action(&d.frame);
-            scale = scale.max(a.force_on_j_n.norm());
-            e.forces[i] -= a.force_on_j_n;
-            e.forces[j] += a.force_on_j_n;
-            e.torques[i] += a.moment_on_i_n_m;
-            e.torques[j] += a.moment_on_j_n_m;
+            // (Joined in `groups` already: `Layout::bond_root`.)
+            e.failing |= e.bond_failing[k];
+            let a = &e.bond_actions[k];
+            let force_on_j_n = Vector3::new(a[0], a[1], a[2]);
+            scale = scale.max(force_on_j_n.norm());
+            e.forces[i] -= force_on_j_n;
+            e.forces[j] += force_on_j_n;
+            e.torques[i] += Vector3::new(a[3], a[4], a[5]);
+            e.torques[j] += Vector3::new(a[6], a[7], a[8]);
             if let Some(lu) = lu.as_deref_mut() {
                 let mut jac = linearize::bond_jacobian(&self.bond_geometry(k), &b.coefficients[k]);
                 // Spatial rotation increments -> unknowns theta: columns times J_l(theta).
@@ -1173,12 +1252,18 @@ impl World {
             let platen_v = -Vector3::z() * self.platens.velocity_m_s;
             let dplaten_top = -Vector3::z() * (self.platens.displacement_m - c.u_m);
             for i in 0..n_p {
-                let mut pair = self.platen_contact_pair(i);
-                pair.beta = 0.0;
                 let r = p.radius_m[i];
                 let z = p.position_m[i].z;
                 let ob = bottom_z - (z - r);
                 let ot = (z + r) - top_z;
+                if ob <= 0.0 && ot <= 0.0 {
+                    // Touching neither platen (the loop below would do just this).
+                    e.bottom_history[i] = Vector3::zeros();
+                    e.top_history[i] = Vector3::zeros();
+                    continue;
+                }
+                let mut pair = self.platen_contact_pair(i);
+                pair.beta = 0.0;
                 for (overlap, nz, vp, dplaten, plane, hist) in [
                     (
                         ob,
@@ -1353,6 +1438,17 @@ impl Components {
         self.size.resize(n, 1);
         self.anchored.clear();
         self.anchored.resize(n, false);
+    }
+
+    /// The components of a forest `parent` with the sizes `size` of its roots, none
+    /// anchored (buffers reused).
+    fn reset_to(&mut self, parent: &[u32], size: &[u32]) {
+        self.parent.clear();
+        self.parent.extend_from_slice(parent);
+        self.size.clear();
+        self.size.extend_from_slice(size);
+        self.anchored.clear();
+        self.anchored.resize(parent.len(), false);
     }
 
     fn root(&mut self, mut i: usize) -> usize {
