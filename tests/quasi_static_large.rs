@@ -28,7 +28,7 @@ fn diamond_block_first_steps() {
         };
         let f = w.observables().reaction_force_n;
         println!(
-            "step {k} (u = {:.1} um): {:.1} s, {} Newton, {} factorisations ({:.2} s each), {} sub-increments, solves {:.1} s, tangents {:.1} s, {} residual evaluations, F = {f:.6e} N",
+            "step {k} (u = {:.1} um): {:.1} s, {} Newton, {} factorisations ({:.2} s each), {} sub-increments, solves {:.1} s (GMRES {} solves, {} iterations, preconditioner {:.1} s), tangents {:.1} s, {} residual evaluations, F = {f:.6e} N",
             u * 1e6,
             t0.elapsed().as_secs_f64(),
             r.newton_iterations,
@@ -36,6 +36,9 @@ fn diamond_block_first_steps() {
             r.factorization_time_s / r.factorizations.max(1) as f64,
             r.sub_increments,
             r.solve_time_s,
+            r.krylov_solves,
+            r.krylov_iterations,
+            r.preconditioner_time_s,
             r.tangent_time_s,
             r.residual_evaluations,
         );

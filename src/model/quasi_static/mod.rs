@@ -185,6 +185,14 @@ pub struct QuasiStaticReport {
     pub solve_time_s: f64,
     /// Wall time spent assembling tangents (s).
     pub tangent_time_s: f64,
+    /// Krylov (GMRES) solves of the large-block method and their iterations in total
+    /// (module `sparse`; 0 for the direct solvers).
+    pub krylov_solves: u32,
+    /// See `krylov_solves`.
+    pub krylov_iterations: u32,
+    /// Wall time of the preconditioner applications in those solves (s; part of
+    /// `solve_time_s`).
+    pub preconditioner_time_s: f64,
 }
 
 /// How a quasi-static call ended.

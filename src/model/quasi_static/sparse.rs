@@ -615,7 +615,7 @@ impl BlockLu {
 
     /// Solves K x = rhs by GMRES right-preconditioned with the kept LDL^T; false (rhs
     /// unchanged) when it does not reach the tolerance in [`ITERATIVE_MAX_ITERS`].
-    fn solve_iterative(&mut self, rhs: &mut [f64]) -> bool {
+    fn solve_iterative(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) -> bool {
         let n = rhs.len();
         let (Some(cs), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
             return false;
@@ -624,15 +624,18 @@ impl BlockLu {
         let (col_ptr, row_idx, values) = (&self.col_ptr, &self.row_idx, &self.values);
         self.x.resize(n, 0.0);
         let check_only = self.check_only;
+        let mut precond_s = 0.0;
         let result = self.gmres.solve(
             |x, out| csc_mul(col_ptr, row_idx, values, x, out),
             |v| {
+                let t0 = Instant::now();
                 ldlt.solve_in_place_with_conj(
                     Conj::No,
                     MatMut::from_column_major_slice_mut(v, n, 1),
                     Par::Seq,
                     MemStack::new(scratch),
-                )
+                );
+                precond_s += t0.elapsed().as_secs_f64();
             },
             rhs,
             &mut self.x,
@@ -644,6 +647,9 @@ impl BlockLu {
             ITERATIVE_MAX_ITERS,
         );
         self.stats.iterative_solves += 1;
+        report.krylov_solves += 1;
+        report.preconditioner_time_s += precond_s;
+        report.krylov_iterations += result.unwrap_or(ITERATIVE_MAX_ITERS) as u32;
         match result {
             Some(iters) => {
                 self.stats.iterative_iterations += iters as u32;
@@ -667,10 +673,11 @@ impl BlockLu {
             return;
         }
         if self.method == Method::SymmetricPreconditioned && !self.lu_valid {
-            if self.solve_iterative(rhs) {
+            if self.solve_iterative(rhs, report) {
                 return;
             }
-            if !self.ldlt_current && self.refactor_ldlt(report) && self.solve_iterative(rhs) {
+            if !self.ldlt_current && self.refactor_ldlt(report) && self.solve_iterative(rhs, report)
+            {
                 return;
             }
             self.stats.lu_fallbacks += 1;
@@ -798,9 +805,6 @@ mod tests {
         let du = trial_increment(layout.free.len(), trial_m);
         let mut lu = BlockLu::default();
         lu.set_method_override(Some(method));
-        if let Ok(t) = std::env::var("QL_TOL") {
-            lu.tolerance = t.parse().unwrap();
-        }
         match std::env::var("QL_ORDERING").as_deref() {
             Ok("amd") => lu.ordering = Ordering::Amd,
             Ok("nd") => lu.ordering = Ordering::NestedDissection,
