@@ -16,9 +16,11 @@
 //!   of K itself; K is symmetric up to the co-rotational and frictional terms, so S is a
 //!   close preconditioner.
 //!
-//!   The LDL^T is the expensive part (11,404 particles, loaded machine: 1.6-2.8 s, against
-//!   0.2-0.3 s for the assembly of a tangent and 0.08-0.15 s per GMRES iteration, nearly
-//!   all of it the two triangular solves with the factor), so it is kept across tangents:
+//!   The LDL^T is factorised and applied in single precision ([`SINGLE_PRECISION_FACTOR`];
+//!   GMRES, K and the residuals in double). It is the expensive part (11,404 particles,
+//!   loaded machine, in double: 1.6-2.8 s, against 0.2-0.3 s for the assembly of a tangent
+//!   and 0.08-0.15 s per GMRES iteration, nearly all of it the two triangular solves with
+//!   the factor; in single about half of each), so it is kept across tangents:
 //!   `factor` installs the new K for GMRES and keeps the LDL^T of an earlier one as the
 //!   preconditioner while that staleness has cost at most [`STALE_ITERATIONS`] GMRES
 //!   iterations in total beyond the count of the first solve after the factorisation; the
@@ -105,8 +107,16 @@ pub struct BlockLu {
     sym_row_idx: Vec<usize>,
     sym_values: Vec<f64>,
     chol_symbolic: Option<SymbolicCholesky<usize>>,
-    /// LDL^T factor values of S (faer's supernodal layout).
+    /// LDL^T factor values of S (faer's supernodal layout), in single precision
+    /// ([`SINGLE_PRECISION_FACTOR`]) or, when that factorisation fails, in double (the
+    /// other vector then empty).
     chol_values: Vec<f64>,
+    chol_values32: Vec<f32>,
+    /// The kept factor is `chol_values32`.
+    single: bool,
+    /// S and a preconditioned vector in single precision (work buffers).
+    sym_values32: Vec<f32>,
+    work32: Vec<f32>,
     chol_scratch: Option<MemBuffer>,
     /// Solution buffer of GMRES.
     x: Vec<f64>,
@@ -191,6 +201,19 @@ pub const ORDERING: Ordering = Ordering::NestedDissection;
 /// `diamond_block_11` (`tests/quasi_static_large.rs`, loaded machine): that last solve of
 /// each step took 8-12 GMRES iterations to 1e-4.
 pub const CHECK_TOLERANCE: f64 = 1e-2;
+/// Whether the LDL^T preconditioner is factorised and applied in single precision (f32;
+/// GMRES, K and the residuals stay in double, so the answer is the solution of K x = r to
+/// [`ITERATIVE_TOLERANCE`] as before; a preconditioner only has to be close to K^-1, and
+/// GMRES keeps the preconditioned vectors it computed, so the f32 rounding of M^-1 v does
+/// not enter the residual it minimises). Half the bytes of the factor to read per
+/// application (the cost that dominates). Measured on `diamond_block_11`, steps 1-14 of the
+/// ramp (`tests/quasi_static_large.rs`, load average 9 on 2 cores, runs back to back): the
+/// same GMRES iterations (109, 54, 31, 26, 27, 24, 19, 20, 26, 24, 19, 16, 25, 19 against
+/// 107, 53, 31, 26, 27, 24, 19, 20, 25, 23, 22, 16, 24, 18 in double), the same Newton
+/// iterations and reaction forces to the 7 digits printed, 0.04 s per application against
+/// 0.09 s, numeric factorisation 0.6-1.1 s against 1.35-1.85 s, 35.6 s against 58.6 s for
+/// the 14 steps.
+pub const SINGLE_PRECISION_FACTOR: bool = true;
 /// GMRES iterations before the fallbacks (module docs; the Krylov basis of 68,424
 /// unknowns then takes 44 MB).
 pub const ITERATIVE_MAX_ITERS: usize = 40;
@@ -230,6 +253,10 @@ impl Default for BlockLu {
             sym_values: Vec::new(),
             chol_symbolic: None,
             chol_values: Vec::new(),
+            chol_values32: Vec::new(),
+            single: false,
+            sym_values32: Vec::new(),
+            work32: Vec::new(),
             chol_scratch: None,
             x: Vec::new(),
             gmres: Gmres::default(),
@@ -581,8 +608,11 @@ impl BlockLu {
                     self.chol_scratch = Some(MemBuffer::new(StackReq::any_of(&[
                         c.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
                         c.solve_in_place_scratch::<f64>(1, Par::Seq),
+                        c.factorize_numeric_ldlt_scratch::<f32>(Par::Seq, Default::default()),
+                        c.solve_in_place_scratch::<f32>(1, Par::Seq),
                     ])));
-                    self.chol_values = vec![0.0; c.len_val()];
+                    self.chol_values = Vec::new();
+                    self.chol_values32 = Vec::new();
                     self.stats.ldlt_factor_values = c.len_val();
                     self.chol_symbolic = Some(c);
                     report.symbolic_factorizations += 1;
@@ -594,20 +624,50 @@ impl BlockLu {
         let (Some(symbolic), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
             return false;
         };
-        let mat = SparseColMatRef::new(sym, &self.sym_values);
         self.stats.ldlt_factorizations += 1;
         let t0 = Instant::now();
-        let ok = symbolic
-            .factorize_numeric_ldlt(
-                &mut self.chol_values,
-                mat,
-                Side::Lower,
-                LdltRegularization::default(),
-                Par::Seq,
-                MemStack::new(scratch),
-                Default::default(),
-            )
-            .is_ok();
+        let len = symbolic.len_val();
+        // Single precision first (SINGLE_PRECISION_FACTOR); a zero or non-finite pivot
+        // there falls back to double.
+        let single = SINGLE_PRECISION_FACTOR && {
+            self.sym_values32.clear();
+            self.sym_values32
+                .extend(self.sym_values.iter().map(|&v| v as f32));
+            self.chol_values32.resize(len, 0.0);
+            let mat = SparseColMatRef::new(sym, &self.sym_values32);
+            symbolic
+                .factorize_numeric_ldlt(
+                    &mut self.chol_values32,
+                    mat,
+                    Side::Lower,
+                    LdltRegularization::default(),
+                    Par::Seq,
+                    MemStack::new(scratch),
+                    Default::default(),
+                )
+                .is_ok()
+                && self.chol_values32.iter().all(|v| v.is_finite())
+        };
+        self.single = single;
+        let ok = if single {
+            self.chol_values = Vec::new();
+            true
+        } else {
+            self.chol_values32 = Vec::new();
+            self.chol_values.resize(len, 0.0);
+            let mat = SparseColMatRef::new(sym, &self.sym_values);
+            symbolic
+                .factorize_numeric_ldlt(
+                    &mut self.chol_values,
+                    mat,
+                    Side::Lower,
+                    LdltRegularization::default(),
+                    Par::Seq,
+                    MemStack::new(scratch),
+                    Default::default(),
+                )
+                .is_ok()
+        };
         report.factorizations += 1;
         report.factorization_time_s += t0.elapsed().as_secs_f64();
         ok
@@ -620,7 +680,11 @@ impl BlockLu {
         let (Some(cs), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
             return false;
         };
-        let ldlt = LdltRef::new(cs, &self.chol_values);
+        let single = self.single;
+        let ldlt = (!single).then(|| LdltRef::new(cs, &self.chol_values));
+        let ldlt32 = single.then(|| LdltRef::new(cs, &self.chol_values32));
+        let work32 = &mut self.work32;
+        work32.resize(if single { n } else { 0 }, 0.0);
         let (col_ptr, row_idx, values) = (&self.col_ptr, &self.row_idx, &self.values);
         self.x.resize(n, 0.0);
         let check_only = self.check_only;
@@ -629,12 +693,29 @@ impl BlockLu {
             |x, out| csc_mul(col_ptr, row_idx, values, x, out),
             |v| {
                 let t0 = Instant::now();
-                ldlt.solve_in_place_with_conj(
-                    Conj::No,
-                    MatMut::from_column_major_slice_mut(v, n, 1),
-                    Par::Seq,
-                    MemStack::new(scratch),
-                );
+                if let Some(ldlt) = &ldlt32 {
+                    // M^-1 v with the single-precision factor; GMRES stays in double and
+                    // keeps z = M^-1 v as computed (module docs).
+                    for (w, &x) in work32.iter_mut().zip(v.iter()) {
+                        *w = x as f32;
+                    }
+                    ldlt.solve_in_place_with_conj(
+                        Conj::No,
+                        MatMut::from_column_major_slice_mut(work32, n, 1),
+                        Par::Seq,
+                        MemStack::new(scratch),
+                    );
+                    for (x, &w) in v.iter_mut().zip(work32.iter()) {
+                        *x = f64::from(w);
+                    }
+                } else if let Some(ldlt) = &ldlt {
+                    ldlt.solve_in_place_with_conj(
+                        Conj::No,
+                        MatMut::from_column_major_slice_mut(v, n, 1),
+                        Par::Seq,
+                        MemStack::new(scratch),
+                    );
+                }
                 precond_s += t0.elapsed().as_secs_f64();
             },
             rhs,
@@ -855,7 +936,12 @@ mod tests {
     /// zero-stiffness modes, so its condition number is about 1e8 and solutions agree to
     /// about cond x eps ~ 1e-8. Catches a wrong symmetric part (transposed block, missed
     /// block below the diagonal), a wrong preconditioner application and a solve that
-    /// returns the preconditioned vector instead of the solution of K x = r.
+    /// returns the preconditioned vector instead of the solution of K x = r. The
+    /// preconditioner is the single-precision LDL^T (checked): the answer is still the
+    /// double-precision solution of K x = r to 1e-9, so the f32 rounding stays out of it;
+    /// catches also a single-precision factor silently replaced by the double one, and an
+    /// f32 application that does not write its result back (GMRES without a preconditioner
+    /// does not reach 1e-12 in 40 iterations here: the LU fallback, counted).
     #[test]
     fn iterative_method_solves_the_lu_system() {
         let kind = StructureKind::CubicTetrahedral;
@@ -874,6 +960,7 @@ mod tests {
         it.solve(&mut x_it, &mut report);
         let s = it.stats();
         assert_eq!(s.lu_fallbacks, 0, "{s:?}");
+        assert!(it.single, "the single-precision factor preconditions");
         assert_eq!(s.iterative_solves, 1);
         assert!(s.iterative_iterations >= 1);
         let (res_lu, res_it) = (
