@@ -2,7 +2,8 @@
 within a budget: the first `--qs-steps` quasi-static communication steps and the first
 `--explicit-steps` explicit ones of the 0 -> 1 mm ramp in 500 steps, each timed per step
 and scaled to 500 steps (printed as "extrapolated"; the quasi-static cost per step is not
-constant along the ramp: the first step factorises most, see the per-step times printed).
+constant along the ramp: the first step factorises most, see the per-step times printed),
+in wall time and in the CPU time of the process (the fairer comparison on a shared machine).
 Newton iterations per step and time per factorisation come from the counters the FMU logs
 at fmi2Terminate.
 
@@ -26,16 +27,19 @@ from fmpy import extract  # noqa: E402
 
 
 def timed_steps(inst, steps):
-    """Wall time (s) of each of the first `steps` fmi2DoStep calls of the ramp."""
+    """Wall and CPU time (s; the CPU time of the process, all its threads) of each of the
+    first `steps` fmi2DoStep calls of the ramp. On a shared machine the CPU time is the
+    fairer comparison: the wall time also counts the time the process waited for a core."""
     vr_u = inst.vrs["platen_displacement"][0]
-    out = []
+    wall, cpu = [], []
     for k in range(steps):
         inst.fmu.setReal([vr_u], [(k + 1) * FINAL_M / STEPS])
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         inst.fmu.doStep(currentCommunicationPoint=k * EXPLICIT_STEP_S,
                         communicationStepSize=EXPLICIT_STEP_S)
-        out.append(time.perf_counter() - t0)
-    return out
+        wall.append(time.perf_counter() - t0)
+        cpu.append(time.process_time() - c0)
+    return wall, cpu
 
 
 def chunks(xs, parts):
@@ -58,13 +62,15 @@ def main():
         ex = Instance(a.fmu, unzip_dir, start)
         particles = next((m for m in ex.messages if m.startswith("world built")), "")
         print(particles)
-        t_ex = timed_steps(ex, a.explicit_steps)
+        t_ex, c_ex = timed_steps(ex, a.explicit_steps)
         ex.close()
         per_ex = sum(t_ex) / len(t_ex)
+        cpu_ex = sum(c_ex) / len(c_ex)
         print(f"explicit (2 mm/s, 1 ms steps): {', '.join(f'{t:.2f}' for t in t_ex)} s per step; "
-              f"{per_ex:.2f} s per step -> {per_ex * STEPS:.0f} s for {STEPS} steps (extrapolated)")
+              f"{per_ex:.2f} s per step -> {per_ex * STEPS:.0f} s for {STEPS} steps (extrapolated); "
+              f"CPU {cpu_ex:.2f} s per step")
         qs = Instance(a.fmu, unzip_dir, {**start, "solver": "quasi_static"})
-        t_qs = timed_steps(qs, a.qs_steps)
+        t_qs, c_qs = timed_steps(qs, a.qs_steps)
         qs.close()
         summary = next((m for m in qs.messages if SUMMARY.search(m)), None)
         print(f"quasi_static: {sum(t_qs):.1f} s for {len(t_qs)} steps; first steps "
@@ -77,10 +83,16 @@ def main():
             print(f"Newton iterations per step {int(newton) / int(steps):.2f}, factorisations "
                   f"per step {int(facts) / int(steps):.2f}, {float(per_fact):.2f} s per "
                   "factorisation")
-        rest = t_qs[-1] * (STEPS - len(t_qs))
-        print(f"quasi_static {STEPS} steps (extrapolated from the last measured step for the "
-              f"other {STEPS - len(t_qs)}): {sum(t_qs) + rest:.0f} s; explicit/quasi_static "
-              f"{per_ex * STEPS / (sum(t_qs) + rest):.2f}")
+        print(f"quasi_static CPU: {sum(c_qs):.1f} s for {len(c_qs)} steps; per step over each "
+              f"tenth of the steps: {', '.join(f'{sum(c) / len(c):.2f}' for c in chunks(c_qs, 10))} s")
+        # The other steps at the mean of the last half measured (the first steps factorise
+        # most).
+        half = max(1, len(t_qs) // 2)
+        for name, ts, per in (("wall", t_qs, per_ex), ("CPU", c_qs, cpu_ex)):
+            rest = sum(ts[-half:]) / half * (STEPS - len(ts))
+            print(f"quasi_static {STEPS} steps, {name} time (the other {STEPS - len(ts)} at the "
+                  f"mean of the last {half} measured): {sum(ts) + rest:.0f} s; "
+                  f"explicit/quasi_static {per * STEPS / (sum(ts) + rest):.2f}")
 
 
 if __name__ == "__main__":

@@ -6,6 +6,15 @@
 //! on the nearly symmetric tangent preconditioned by the LDL^T of its symmetric part it
 //! needs fewer preconditioner applications (the cost that dominates: one application reads
 //! the whole factor twice).
+//!
+//! Tried and dropped (2026-12-15, `diamond_block_11`, `tests/quasi_static_large.rs`):
+//! recycling the preconditioned Krylov vectors of the latest solves (up to 24 kept, their
+//! images under the current K orthonormalised, GCRO-style augmentation of the Krylov
+//! space) raised the GMRES iterations per solve from 8-13 to up to 36; used only for the
+//! initial guess (the least-squares solution over their span), it cut the initial residual
+//! to 0.37-0.96 of ||r|| (about half an iteration) for 24 extra products with K and the
+//! Gram-Schmidt, ~0.3 s per solve. The slow directions of successive Newton right-hand
+//! sides are not shared enough for that.
 
 /// Work vectors, kept between solves (no allocation per solve once grown).
 #[derive(Default)]

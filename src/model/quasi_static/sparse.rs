@@ -9,8 +9,9 @@
 //!   right-preconditioned by faer's supernodal LDL^T of the symmetric part
 //!   S = (K + K^T) / 2 of a tangent ([`ORDERING`]: nested dissection of the block graph by
 //!   the particles' coordinates, module `ordering`; AMD without them), to the relative residual
-//!   [`ITERATIVE_TOLERANCE`]. The answer is the solution of K x = r, as with the LU, so
-//!   Newton's iteration is unchanged; only the cost differs. faer's LU bounds its fill by
+//!   [`ITERATIVE_TOLERANCE`]: an inexact Newton step (its iterates differ from those with
+//!   the LU by the error of the step, the convergence criterion is evaluated on the exact
+//!   residual, so the equilibrium found meets the same criterion). faer's LU bounds its fill by
 //!   the Cholesky factor of K^T K (any row pivoting fits in it), which on a
 //!   three-dimensional lattice is many times the fill of the Cholesky factor of the pattern
 //!   of K itself; K is symmetric up to the co-rotational and frictional terms, so S is a
@@ -180,11 +181,16 @@ pub struct SolverStats {
 pub const ITERATIVE_MIN_BLOCKS: usize = 1000;
 /// Relative residual ||K x - r|| / ||r|| at which GMRES stops: an inexact Newton step
 /// (the residual and the convergence criterion are evaluated exactly whatever the step).
-/// Measured with BiCGStab and modified Newton on `diamond_block_11`, first three steps
-/// (`tests/quasi_static_large.rs`, loaded machine): 1e-4 and 1e-6 gave the same Newton
-/// iterations (15, 9, 8) and reaction forces to 7 digits, with solve times 30 s / 27 s /
-/// 19 s against 40 s / 33 s / 30 s.
-pub const ITERATIVE_TOLERANCE: f64 = 1e-4;
+/// Measured on `diamond_block_11`, steps 1-20 of the ramp (`tests/quasi_static_large.rs`,
+/// GMRES with the single-precision LDL^T, Newton on the current tangent, load average 9 on
+/// 2 cores, runs back to back): 1e-4 / 1e-3 / 1e-2 took 577 / 494 / 385 GMRES iterations,
+/// 45 / 45 / 50 Newton iterations (1e-2: 3 instead of 2 in steps 7-9 and 11, 2 per step
+/// from step 12 on, 13-14 GMRES iterations per step there against 20-25 with 1e-4) and
+/// 24.1 / 20.7 / 18.9 s of CPU, with the same reaction forces to the 7 digits printed at
+/// every step. (Earlier, with BiCGStab and modified Newton, first three steps: 1e-4 and
+/// 1e-6 gave the same Newton iterations and forces to 7 digits.) Equal to
+/// [`CHECK_TOLERANCE`], so a check-only solve is now an ordinary one.
+pub const ITERATIVE_TOLERANCE: f64 = 1e-2;
 /// The ordering of the LDL^T. Measured on `diamond_block_11` (11,404 particles, 68,424
 /// unknowns, nnz(K) 1.94 M, `tests::large_block_survey` with `QL_AMP=1e-7`, one thread,
 /// load average 5 on 2 cores, runs interleaved): faer's AMD 54.0 M stored values of the
@@ -199,7 +205,7 @@ pub const ORDERING: Ordering = Ordering::NestedDissection;
 /// 1e-2 of r), and du is taken, as any inexact Newton step, only when the energy is above
 /// its tolerance; the residual is then below its tolerance already. Measured on
 /// `diamond_block_11` (`tests/quasi_static_large.rs`, loaded machine): that last solve of
-/// each step took 8-12 GMRES iterations to 1e-4.
+/// each step took 8-12 GMRES iterations to 1e-4 (when [`ITERATIVE_TOLERANCE`] was 1e-4).
 pub const CHECK_TOLERANCE: f64 = 1e-2;
 /// Whether the LDL^T preconditioner is factorised and applied in single precision (f32;
 /// GMRES, K and the residuals stay in double, so the answer is the solution of K x = r to
