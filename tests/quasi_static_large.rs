@@ -2,7 +2,9 @@
 //! check. `#[ignore]`d (minutes); run with
 //! `QL_CELLS=11 QL_STEPS=5 cargo test --release --test quasi_static_large -- --ignored --nocapture`.
 //! Prints per communication step (0 -> 1 mm in 500 steps, 2 um each) the Newton iterations,
-//! factorisations and their time, and the wall time; asserts only convergence.
+//! factorisations and their time, the GMRES solves, their iterations and the time of the
+//! preconditioner applications (the large-block method, `sparse`), and the wall time;
+//! asserts only convergence.
 
 use agglomerate_fmu::model::{Params, QuasiStaticOutcome, World};
 use agglomerate_fmu::structure::StructureKind;
