@@ -2,7 +2,9 @@
 //! check. `#[ignore]`d (minutes); run with
 //! `QL_CELLS=11 QL_STEPS=5 cargo test --release --test quasi_static_large -- --ignored --nocapture`.
 //! Prints per communication step (0 -> 1 mm in 500 steps, 2 um each) the Newton iterations,
-//! factorisations and their time, and the wall time; asserts only convergence.
+//! factorisations and their time, the GMRES solves, their iterations and the time of the
+//! preconditioner applications (the large-block method, `sparse`), and the wall time;
+//! asserts only convergence.
 
 use agglomerate_fmu::model::{Params, QuasiStaticOutcome, World};
 use agglomerate_fmu::structure::StructureKind;
@@ -28,7 +30,7 @@ fn diamond_block_first_steps() {
         };
         let f = w.observables().reaction_force_n;
         println!(
-            "step {k} (u = {:.1} um): {:.1} s, {} Newton, {} factorisations ({:.2} s each), {} sub-increments, solves {:.1} s, tangents {:.1} s, {} residual evaluations, F = {f:.6e} N",
+            "step {k} (u = {:.1} um): {:.1} s, {} Newton, {} factorisations ({:.2} s each), {} sub-increments, solves {:.1} s (GMRES {} solves, {} iterations, preconditioner {:.1} s), tangents {:.1} s, {} residual evaluations, F = {f:.6e} N",
             u * 1e6,
             t0.elapsed().as_secs_f64(),
             r.newton_iterations,
@@ -36,6 +38,9 @@ fn diamond_block_first_steps() {
             r.factorization_time_s / r.factorizations.max(1) as f64,
             r.sub_increments,
             r.solve_time_s,
+            r.krylov_solves,
+            r.krylov_iterations,
+            r.preconditioner_time_s,
             r.tangent_time_s,
             r.residual_evaluations,
         );

@@ -9,16 +9,19 @@
 //!   right-preconditioned by faer's supernodal LDL^T of the symmetric part
 //!   S = (K + K^T) / 2 of a tangent ([`ORDERING`]: nested dissection of the block graph by
 //!   the particles' coordinates, module `ordering`; AMD without them), to the relative residual
-//!   [`ITERATIVE_TOLERANCE`]. The answer is the solution of K x = r, as with the LU, so
-//!   Newton's iteration is unchanged; only the cost differs. faer's LU bounds its fill by
+//!   [`ITERATIVE_TOLERANCE`]: an inexact Newton step (its iterates differ from those with
+//!   the LU by the error of the step, the convergence criterion is evaluated on the exact
+//!   residual, so the equilibrium found meets the same criterion). faer's LU bounds its fill by
 //!   the Cholesky factor of K^T K (any row pivoting fits in it), which on a
 //!   three-dimensional lattice is many times the fill of the Cholesky factor of the pattern
 //!   of K itself; K is symmetric up to the co-rotational and frictional terms, so S is a
 //!   close preconditioner.
 //!
-//!   The LDL^T is the expensive part (11,404 particles, loaded machine: 1.6-2.8 s, against
-//!   0.2-0.3 s for the assembly of a tangent and 0.08-0.15 s per GMRES iteration, nearly
-//!   all of it the two triangular solves with the factor), so it is kept across tangents:
+//!   The LDL^T is factorised and applied in single precision ([`SINGLE_PRECISION_FACTOR`];
+//!   GMRES, K and the residuals in double). It is the expensive part (11,404 particles,
+//!   loaded machine, in double: 1.6-2.8 s, against 0.2-0.3 s for the assembly of a tangent
+//!   and 0.08-0.15 s per GMRES iteration, nearly all of it the two triangular solves with
+//!   the factor; in single about half of each), so it is kept across tangents:
 //!   `factor` installs the new K for GMRES and keeps the LDL^T of an earlier one as the
 //!   preconditioner while that staleness has cost at most [`STALE_ITERATIONS`] GMRES
 //!   iterations in total beyond the count of the first solve after the factorisation; the
@@ -105,8 +108,16 @@ pub struct BlockLu {
     sym_row_idx: Vec<usize>,
     sym_values: Vec<f64>,
     chol_symbolic: Option<SymbolicCholesky<usize>>,
-    /// LDL^T factor values of S (faer's supernodal layout).
+    /// LDL^T factor values of S (faer's supernodal layout), in single precision
+    /// ([`SINGLE_PRECISION_FACTOR`]) or, when that factorisation fails, in double (the
+    /// other vector then empty).
     chol_values: Vec<f64>,
+    chol_values32: Vec<f32>,
+    /// The kept factor is `chol_values32`.
+    single: bool,
+    /// S and a preconditioned vector in single precision (work buffers).
+    sym_values32: Vec<f32>,
+    work32: Vec<f32>,
     chol_scratch: Option<MemBuffer>,
     /// Solution buffer of GMRES.
     x: Vec<f64>,
@@ -170,11 +181,16 @@ pub struct SolverStats {
 pub const ITERATIVE_MIN_BLOCKS: usize = 1000;
 /// Relative residual ||K x - r|| / ||r|| at which GMRES stops: an inexact Newton step
 /// (the residual and the convergence criterion are evaluated exactly whatever the step).
-/// Measured with BiCGStab and modified Newton on `diamond_block_11`, first three steps
-/// (`tests/quasi_static_large.rs`, loaded machine): 1e-4 and 1e-6 gave the same Newton
-/// iterations (15, 9, 8) and reaction forces to 7 digits, with solve times 30 s / 27 s /
-/// 19 s against 40 s / 33 s / 30 s.
-pub const ITERATIVE_TOLERANCE: f64 = 1e-4;
+/// Measured on `diamond_block_11`, steps 1-20 of the ramp (`tests/quasi_static_large.rs`,
+/// GMRES with the single-precision LDL^T, Newton on the current tangent, load average 9 on
+/// 2 cores, runs back to back): 1e-4 / 1e-3 / 1e-2 took 577 / 494 / 385 GMRES iterations,
+/// 45 / 45 / 50 Newton iterations (1e-2: 3 instead of 2 in steps 7-9 and 11, 2 per step
+/// from step 12 on, 13-14 GMRES iterations per step there against 20-25 with 1e-4) and
+/// 24.1 / 20.7 / 18.9 s of CPU, with the same reaction forces to the 7 digits printed at
+/// every step. (Earlier, with BiCGStab and modified Newton, first three steps: 1e-4 and
+/// 1e-6 gave the same Newton iterations and forces to 7 digits.) Equal to
+/// [`CHECK_TOLERANCE`], so a check-only solve is now an ordinary one.
+pub const ITERATIVE_TOLERANCE: f64 = 1e-2;
 /// The ordering of the LDL^T. Measured on `diamond_block_11` (11,404 particles, 68,424
 /// unknowns, nnz(K) 1.94 M, `tests::large_block_survey` with `QL_AMP=1e-7`, one thread,
 /// load average 5 on 2 cores, runs interleaved): faer's AMD 54.0 M stored values of the
@@ -189,8 +205,21 @@ pub const ORDERING: Ordering = Ordering::NestedDissection;
 /// 1e-2 of r), and du is taken, as any inexact Newton step, only when the energy is above
 /// its tolerance; the residual is then below its tolerance already. Measured on
 /// `diamond_block_11` (`tests/quasi_static_large.rs`, loaded machine): that last solve of
-/// each step took 8-12 GMRES iterations to 1e-4.
+/// each step took 8-12 GMRES iterations to 1e-4 (when [`ITERATIVE_TOLERANCE`] was 1e-4).
 pub const CHECK_TOLERANCE: f64 = 1e-2;
+/// Whether the LDL^T preconditioner is factorised and applied in single precision (f32;
+/// GMRES, K and the residuals stay in double, so the answer is the solution of K x = r to
+/// [`ITERATIVE_TOLERANCE`] as before; a preconditioner only has to be close to K^-1, and
+/// GMRES keeps the preconditioned vectors it computed, so the f32 rounding of M^-1 v does
+/// not enter the residual it minimises). Half the bytes of the factor to read per
+/// application (the cost that dominates). Measured on `diamond_block_11`, steps 1-14 of the
+/// ramp (`tests/quasi_static_large.rs`, load average 9 on 2 cores, runs back to back): the
+/// same GMRES iterations (109, 54, 31, 26, 27, 24, 19, 20, 26, 24, 19, 16, 25, 19 against
+/// 107, 53, 31, 26, 27, 24, 19, 20, 25, 23, 22, 16, 24, 18 in double), the same Newton
+/// iterations and reaction forces to the 7 digits printed, 0.04 s per application against
+/// 0.09 s, numeric factorisation 0.6-1.1 s against 1.35-1.85 s, 35.6 s against 58.6 s for
+/// the 14 steps.
+pub const SINGLE_PRECISION_FACTOR: bool = true;
 /// GMRES iterations before the fallbacks (module docs; the Krylov basis of 68,424
 /// unknowns then takes 44 MB).
 pub const ITERATIVE_MAX_ITERS: usize = 40;
@@ -230,6 +259,10 @@ impl Default for BlockLu {
             sym_values: Vec::new(),
             chol_symbolic: None,
             chol_values: Vec::new(),
+            chol_values32: Vec::new(),
+            single: false,
+            sym_values32: Vec::new(),
+            work32: Vec::new(),
             chol_scratch: None,
             x: Vec::new(),
             gmres: Gmres::default(),
@@ -581,8 +614,11 @@ impl BlockLu {
                     self.chol_scratch = Some(MemBuffer::new(StackReq::any_of(&[
                         c.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
                         c.solve_in_place_scratch::<f64>(1, Par::Seq),
+                        c.factorize_numeric_ldlt_scratch::<f32>(Par::Seq, Default::default()),
+                        c.solve_in_place_scratch::<f32>(1, Par::Seq),
                     ])));
-                    self.chol_values = vec![0.0; c.len_val()];
+                    self.chol_values = Vec::new();
+                    self.chol_values32 = Vec::new();
                     self.stats.ldlt_factor_values = c.len_val();
                     self.chol_symbolic = Some(c);
                     report.symbolic_factorizations += 1;
@@ -594,20 +630,50 @@ impl BlockLu {
         let (Some(symbolic), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
             return false;
         };
-        let mat = SparseColMatRef::new(sym, &self.sym_values);
         self.stats.ldlt_factorizations += 1;
         let t0 = Instant::now();
-        let ok = symbolic
-            .factorize_numeric_ldlt(
-                &mut self.chol_values,
-                mat,
-                Side::Lower,
-                LdltRegularization::default(),
-                Par::Seq,
-                MemStack::new(scratch),
-                Default::default(),
-            )
-            .is_ok();
+        let len = symbolic.len_val();
+        // Single precision first (SINGLE_PRECISION_FACTOR); a zero or non-finite pivot
+        // there falls back to double.
+        let single = SINGLE_PRECISION_FACTOR && {
+            self.sym_values32.clear();
+            self.sym_values32
+                .extend(self.sym_values.iter().map(|&v| v as f32));
+            self.chol_values32.resize(len, 0.0);
+            let mat = SparseColMatRef::new(sym, &self.sym_values32);
+            symbolic
+                .factorize_numeric_ldlt(
+                    &mut self.chol_values32,
+                    mat,
+                    Side::Lower,
+                    LdltRegularization::default(),
+                    Par::Seq,
+                    MemStack::new(scratch),
+                    Default::default(),
+                )
+                .is_ok()
+                && self.chol_values32.iter().all(|v| v.is_finite())
+        };
+        self.single = single;
+        let ok = if single {
+            self.chol_values = Vec::new();
+            true
+        } else {
+            self.chol_values32 = Vec::new();
+            self.chol_values.resize(len, 0.0);
+            let mat = SparseColMatRef::new(sym, &self.sym_values);
+            symbolic
+                .factorize_numeric_ldlt(
+                    &mut self.chol_values,
+                    mat,
+                    Side::Lower,
+                    LdltRegularization::default(),
+                    Par::Seq,
+                    MemStack::new(scratch),
+                    Default::default(),
+                )
+                .is_ok()
+        };
         report.factorizations += 1;
         report.factorization_time_s += t0.elapsed().as_secs_f64();
         ok
@@ -615,24 +681,48 @@ impl BlockLu {
 
     /// Solves K x = rhs by GMRES right-preconditioned with the kept LDL^T; false (rhs
     /// unchanged) when it does not reach the tolerance in [`ITERATIVE_MAX_ITERS`].
-    fn solve_iterative(&mut self, rhs: &mut [f64]) -> bool {
+    fn solve_iterative(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) -> bool {
         let n = rhs.len();
         let (Some(cs), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
             return false;
         };
-        let ldlt = LdltRef::new(cs, &self.chol_values);
+        let single = self.single;
+        let ldlt = (!single).then(|| LdltRef::new(cs, &self.chol_values));
+        let ldlt32 = single.then(|| LdltRef::new(cs, &self.chol_values32));
+        let work32 = &mut self.work32;
+        work32.resize(if single { n } else { 0 }, 0.0);
         let (col_ptr, row_idx, values) = (&self.col_ptr, &self.row_idx, &self.values);
         self.x.resize(n, 0.0);
         let check_only = self.check_only;
+        let mut precond_s = 0.0;
         let result = self.gmres.solve(
             |x, out| csc_mul(col_ptr, row_idx, values, x, out),
             |v| {
-                ldlt.solve_in_place_with_conj(
-                    Conj::No,
-                    MatMut::from_column_major_slice_mut(v, n, 1),
-                    Par::Seq,
-                    MemStack::new(scratch),
-                )
+                let t0 = Instant::now();
+                if let Some(ldlt) = &ldlt32 {
+                    // M^-1 v with the single-precision factor; GMRES stays in double and
+                    // keeps z = M^-1 v as computed (module docs).
+                    for (w, &x) in work32.iter_mut().zip(v.iter()) {
+                        *w = x as f32;
+                    }
+                    ldlt.solve_in_place_with_conj(
+                        Conj::No,
+                        MatMut::from_column_major_slice_mut(work32, n, 1),
+                        Par::Seq,
+                        MemStack::new(scratch),
+                    );
+                    for (x, &w) in v.iter_mut().zip(work32.iter()) {
+                        *x = f64::from(w);
+                    }
+                } else if let Some(ldlt) = &ldlt {
+                    ldlt.solve_in_place_with_conj(
+                        Conj::No,
+                        MatMut::from_column_major_slice_mut(v, n, 1),
+                        Par::Seq,
+                        MemStack::new(scratch),
+                    );
+                }
+                precond_s += t0.elapsed().as_secs_f64();
             },
             rhs,
             &mut self.x,
@@ -644,6 +734,9 @@ impl BlockLu {
             ITERATIVE_MAX_ITERS,
         );
         self.stats.iterative_solves += 1;
+        report.krylov_solves += 1;
+        report.preconditioner_time_s += precond_s;
+        report.krylov_iterations += result.unwrap_or(ITERATIVE_MAX_ITERS) as u32;
         match result {
             Some(iters) => {
                 self.stats.iterative_iterations += iters as u32;
@@ -667,10 +760,11 @@ impl BlockLu {
             return;
         }
         if self.method == Method::SymmetricPreconditioned && !self.lu_valid {
-            if self.solve_iterative(rhs) {
+            if self.solve_iterative(rhs, report) {
                 return;
             }
-            if !self.ldlt_current && self.refactor_ldlt(report) && self.solve_iterative(rhs) {
+            if !self.ldlt_current && self.refactor_ldlt(report) && self.solve_iterative(rhs, report)
+            {
                 return;
             }
             self.stats.lu_fallbacks += 1;
@@ -798,9 +892,6 @@ mod tests {
         let du = trial_increment(layout.free.len(), trial_m);
         let mut lu = BlockLu::default();
         lu.set_method_override(Some(method));
-        if let Ok(t) = std::env::var("QL_TOL") {
-            lu.tolerance = t.parse().unwrap();
-        }
         match std::env::var("QL_ORDERING").as_deref() {
             Ok("amd") => lu.ordering = Ordering::Amd,
             Ok("nd") => lu.ordering = Ordering::NestedDissection,
@@ -851,7 +942,12 @@ mod tests {
     /// zero-stiffness modes, so its condition number is about 1e8 and solutions agree to
     /// about cond x eps ~ 1e-8. Catches a wrong symmetric part (transposed block, missed
     /// block below the diagonal), a wrong preconditioner application and a solve that
-    /// returns the preconditioned vector instead of the solution of K x = r.
+    /// returns the preconditioned vector instead of the solution of K x = r. The
+    /// preconditioner is the single-precision LDL^T (checked): the answer is still the
+    /// double-precision solution of K x = r to 1e-9, so the f32 rounding stays out of it;
+    /// catches also a single-precision factor silently replaced by the double one, and an
+    /// f32 application that does not write its result back (GMRES without a preconditioner
+    /// does not reach 1e-12 in 40 iterations here: the LU fallback, counted).
     #[test]
     fn iterative_method_solves_the_lu_system() {
         let kind = StructureKind::CubicTetrahedral;
@@ -870,6 +966,7 @@ mod tests {
         it.solve(&mut x_it, &mut report);
         let s = it.stats();
         assert_eq!(s.lu_fallbacks, 0, "{s:?}");
+        assert!(it.single, "the single-precision factor preconditions");
         assert_eq!(s.iterative_solves, 1);
         assert!(s.iterative_iterations >= 1);
         let (res_lu, res_it) = (
