@@ -3,8 +3,9 @@
 //! Owns: a derived cache of the bonds ([`BondKernel`]): the hot per-bond constants in blocks
 //! of [`BLOCK`] bonds (structure of arrays inside a block; 80 bytes per bond), the constants
 //! that bonds share bit for bit stored once (the attached frame at j where it is the frame
-//! at i, the failure constants where all bonds have the same), and a fixed bond adjacency per
-//! particle (CSR) for the parallel force sums. The canonical bond data stay in
+//! at i, the failure constants where all bonds have the same), the ownership partition of
+//! the parallel force sums and a fixed bond adjacency per particle (CSR) for their buffered
+//! fallback. The canonical bond data stay in
 //! [`Bonds`]; the cache is not state (not serialised) and is rebuilt from them when the bond
 //! or particle count differs (a new or deserialised world).
 //!
@@ -22,10 +23,13 @@
 //!
 //! Force sums: single-threaded (below [`PARALLEL_MIN_BONDS`] bonds or in a pool of one
 //! thread), each bond's loads are added to its two particles in bond order as they are
-//! computed. Otherwise the bonds are evaluated in parallel into a per-bond buffer and each
-//! particle then gathers its bonds in bond order over the CSR adjacency: every particle sees
-//! the same sequence of additions as in the serial loop, so the bits do not depend on the
-//! number of threads (nor on the threshold).
+//! computed. In parallel, the particles are split into segments owned by one task each
+//! ([`Partition`]): a task evaluates, in bond order, the blocks with a bond that ends in its
+//! segments and adds the loads to those ends (a block shared by two tasks is evaluated by
+//! both). Where the numbering makes that duplicate too much, the bonds are evaluated into a
+//! per-bond buffer instead and each particle gathers its bonds in bond order over the CSR
+//! adjacency. Either way every particle sees the same sequence of additions as in the
+//! serial loop, so the bits do not depend on the number of threads (nor on the threshold).
 
 use multiversion::multiversion;
 use nalgebra::{UnitQuaternion, Vector3};
@@ -40,7 +44,8 @@ use super::bond_kernel_lane::{F64x, Lane, MaskX};
 /// Bonds per block of the cache (the widest lane).
 pub const BLOCK: usize = 8;
 
-/// From this many bonds on, bonds and force sums run in parallel.
+/// From this many bonds on, bonds and force sums run in parallel (in a pool of more than
+/// one thread).
 pub const PARALLEL_MIN_BONDS: usize = 2048;
 
 /// Bonds per parallel work item (a multiple of [`BLOCK`]).
@@ -141,8 +146,12 @@ pub struct BondKernel {
     /// each `2 k + end` (bond k, end 0 = i, 1 = j), in increasing bond order.
     offsets: Vec<u32>,
     entries: Vec<u32>,
-    /// Per-bond loads of the parallel path: force on j, moment on i, moment on j (N, N m).
+    /// Per-bond loads of the buffered parallel path: force on j, moment on i, moment on j
+    /// (N, N m).
     actions: Vec<[f64; 9]>,
+    /// The ownership partition of the parallel path without a buffer, for the thread count
+    /// it was built for.
+    partition: Option<Partition>,
     /// A path forced by [`BondKernel::set_path`] (benchmarks, tests); `None`: detected.
     forced: Option<KernelPath>,
 }
@@ -274,6 +283,7 @@ impl BondKernel {
             offsets,
             entries,
             actions: Vec::new(),
+            partition: None,
             forced: None,
         }
     }
@@ -294,32 +304,90 @@ impl BondKernel {
         }
         let path = self.path();
         let state = State {
+            n_bonds: self.n_bonds,
             position_m,
             orientation,
             attach_j: &self.attach_j,
             failure: &self.failure,
         };
         let intact = &mut bonds.intact;
-        // One thread: the serial sums (the same bits as the parallel gather, without its
-        // buffer).
-        if self.n_bonds < PARALLEL_MIN_BONDS || rayon::current_num_threads() == 1 {
+        let threads = rayon::current_num_threads();
+        // One thread: the serial sums (the same bits as the parallel paths, without their
+        // duplicated bonds or buffer).
+        if self.n_bonds < PARALLEL_MIN_BONDS || threads == 1 {
             let mut sink = Accumulate {
+                intact,
                 force_n,
                 torque_n_m,
             };
-            run_path(path, &self.blocks, 0, &state, intact, &mut sink);
+            run_path(
+                path,
+                &self.blocks,
+                Blocks::Range(0, self.blocks.len()),
+                &state,
+                &mut sink,
+            );
+            return;
+        }
+        let tasks = threads;
+        if self.partition.as_ref().is_none_or(|p| p.tasks != tasks) {
+            self.partition = Some(Partition::build(
+                &self.blocks,
+                self.n_bonds,
+                self.n_particles,
+                tasks,
+            ));
+        }
+        let partition = self.partition.as_ref().expect("just built");
+        if partition.evaluated <= MAX_DUPLICATION * self.blocks.len() as f64 {
+            // Each task owns whole segments of particles and evaluates, in bond order, the
+            // blocks with a bond that ends in them: every particle sees the additions of the
+            // serial loop in its order.
+            let mut tables: Vec<Vec<Option<Segment>>> = (0..tasks)
+                .map(|_| (0..partition.owner.len()).map(|_| None).collect())
+                .collect();
+            let segments = force_n
+                .chunks_mut(SEGMENT)
+                .zip(torque_n_m.chunks_mut(SEGMENT));
+            for (s, seg) in segments.enumerate() {
+                tables[partition.owner[s] as usize][s] = Some(seg);
+            }
+            let shared: &[bool] = intact;
+            let broken: Vec<Vec<u32>> = tables
+                .into_par_iter()
+                .zip(partition.blocks.par_iter())
+                .map(|(segments, list)| {
+                    let mut sink = Owned {
+                        intact: shared,
+                        segments,
+                        broken: Vec::new(),
+                    };
+                    run_path(path, &self.blocks, Blocks::List(list), &state, &mut sink);
+                    sink.broken
+                })
+                .collect();
+            for k in broken.into_iter().flatten() {
+                intact[k as usize] = false;
+            }
             return;
         }
         self.actions.resize(self.n_bonds, [0.0; 9]);
         let per_chunk = CHUNK_BONDS / BLOCK;
-        self.blocks
-            .par_chunks(per_chunk)
-            .zip(intact.par_chunks_mut(CHUNK_BONDS))
+        let n_blocks = self.blocks.len();
+        let blocks = &self.blocks;
+        intact
+            .par_chunks_mut(CHUNK_BONDS)
             .zip(self.actions.par_chunks_mut(CHUNK_BONDS))
             .enumerate()
-            .for_each(|(c, ((blocks, intact), actions))| {
-                let mut sink = Store { actions };
-                run_path(path, blocks, c * per_chunk, &state, intact, &mut sink);
+            .for_each(|(c, (intact, actions))| {
+                let mut sink = Store {
+                    first: c * CHUNK_BONDS,
+                    intact,
+                    actions,
+                };
+                let from = c * per_chunk;
+                let which = Blocks::Range(from, (from + per_chunk).min(n_blocks));
+                run_path(path, blocks, which, &state, &mut sink);
             });
         let intact = &bonds.intact;
         let (offsets, entries, actions) = (&self.offsets, &self.entries, &self.actions);
@@ -351,6 +419,82 @@ impl BondKernel {
     }
 }
 
+/// Particles per segment of the ownership partition (the parallel path without a buffer).
+const SEGMENT: usize = 128;
+
+/// Largest total of blocks evaluated by the tasks of a [`Partition`], as a multiple of the
+/// block count, for which the parallel path takes the partition (beyond it, the buffer and
+/// the gather: the particle numbering scatters the bonds of a segment over the bond list).
+const MAX_DUPLICATION: f64 = 1.25;
+
+/// The parallel path without a buffer: the particles split into segments of [`SEGMENT`]
+/// consecutive indices, each owned by one of `tasks` tasks, and for each task the blocks
+/// it evaluates (those with a bond that ends in one of its segments). A block whose bonds
+/// end in the segments of two tasks is evaluated by both, each adding the loads of its ends.
+#[derive(Debug, Clone, Default)]
+struct Partition {
+    tasks: usize,
+    /// Owner task of each segment.
+    owner: Vec<u32>,
+    /// Per task, the numbers of the blocks it evaluates, ascending.
+    blocks: Vec<Vec<u32>>,
+    /// Total number of blocks the tasks evaluate (the block count and the duplicates).
+    evaluated: f64,
+}
+
+impl Partition {
+    /// Splits the blocks into `tasks` runs of equal length and gives each segment to the
+    /// task whose run holds most of its particles' bond ends (the lowest on a tie).
+    fn build(blocks: &[BondBlock], n_bonds: usize, n_particles: usize, tasks: usize) -> Self {
+        let n_blocks = blocks.len();
+        let n_segments = n_particles.div_ceil(SEGMENT);
+        let home = |bi: usize| (bi * tasks / n_blocks.max(1)) as u32;
+        let mut ends = vec![0u32; n_segments * tasks];
+        fn bonds_of(
+            n_bonds: usize,
+            bi: usize,
+            blk: &BondBlock,
+        ) -> impl Iterator<Item = (usize, usize)> + '_ {
+            let lanes = BLOCK.min(n_bonds - bi * BLOCK);
+            (0..lanes).map(move |l| (blk.i[l] as usize, blk.j[l] as usize))
+        }
+        for (bi, blk) in blocks.iter().enumerate() {
+            for (i, j) in bonds_of(n_bonds, bi, blk) {
+                for p in [i, j] {
+                    ends[p / SEGMENT * tasks + home(bi) as usize] += 1;
+                }
+            }
+        }
+        let owner: Vec<u32> = ends
+            .chunks(tasks)
+            .map(|c| {
+                let best = c.iter().copied().max().unwrap_or(0);
+                c.iter().position(|&e| e == best).unwrap_or(0) as u32
+            })
+            .collect();
+        let mut lists = vec![Vec::new(); tasks];
+        for (bi, blk) in blocks.iter().enumerate() {
+            let mut mine = vec![false; tasks];
+            for (i, j) in bonds_of(n_bonds, bi, blk) {
+                mine[owner[i / SEGMENT] as usize] = true;
+                mine[owner[j / SEGMENT] as usize] = true;
+            }
+            for (t, list) in lists.iter_mut().enumerate() {
+                if mine[t] {
+                    list.push(bi as u32);
+                }
+            }
+        }
+        let evaluated = lists.iter().map(Vec::len).sum::<usize>() as f64;
+        Self {
+            tasks,
+            owner,
+            blocks: lists,
+            evaluated,
+        }
+    }
+}
+
 /// The detected path, once per process.
 fn detected() -> KernelPath {
     static PATH: std::sync::OnceLock<KernelPath> = std::sync::OnceLock::new();
@@ -360,6 +504,8 @@ fn detected() -> KernelPath {
 /// What the bonds read besides their blocks: the particle state and the kernel's shared
 /// constants.
 struct State<'a> {
+    /// Number of bonds.
+    n_bonds: usize,
     position_m: &'a [Vector3<f64>],
     orientation: &'a [UnitQuaternion<f64>],
     /// [`BondKernel`]'s `attach_j` (empty: the frames at i serve both ends).
@@ -368,20 +514,33 @@ struct State<'a> {
     failure: &'a [FailureBlock],
 }
 
-/// Where a bond's loads go.
+/// Where a bond's loads go, and where its intact flag lives.
 trait Sink {
-    /// Bond `k` (index within the run of blocks) between particles `i` and `j` carries `a`: force on
-    /// j, moment on i, moment on j.
+    /// Whether bond `k` (index in the whole bond list) is intact at the start of the step.
+    fn intact(&self, k: usize) -> bool;
+    /// Bond `k` fails in this step (breakage is permanent; it carries nothing from now on).
+    fn fail(&mut self, k: usize);
+    /// Bond `k` (index in the whole bond list) between particles `i` and `j` carries `a`:
+    /// force on j, moment on i, moment on j.
     fn put(&mut self, k: usize, i: usize, j: usize, a: [f64; 9]);
 }
 
 /// Serial: straight into the particles' accumulators.
 struct Accumulate<'a> {
+    intact: &'a mut [bool],
     force_n: &'a mut [Vector3<f64>],
     torque_n_m: &'a mut [Vector3<f64>],
 }
 
 impl Sink for Accumulate<'_> {
+    #[inline(always)]
+    fn intact(&self, k: usize) -> bool {
+        self.intact[k]
+    }
+    #[inline(always)]
+    fn fail(&mut self, k: usize) {
+        self.intact[k] = false;
+    }
     #[inline(always)]
     fn put(&mut self, _k: usize, i: usize, j: usize, a: [f64; 9]) {
         let fj = Vector3::new(a[0], a[1], a[2]);
@@ -392,57 +551,99 @@ impl Sink for Accumulate<'_> {
     }
 }
 
-/// Parallel: into the per-bond buffer, gathered per particle afterwards.
+/// Parallel with a buffer: the bonds `first..` of a chunk into the per-bond buffer,
+/// gathered per particle afterwards.
 struct Store<'a> {
+    first: usize,
+    intact: &'a mut [bool],
     actions: &'a mut [[f64; 9]],
 }
 
 impl Sink for Store<'_> {
     #[inline(always)]
+    fn intact(&self, k: usize) -> bool {
+        self.intact[k - self.first]
+    }
+    #[inline(always)]
+    fn fail(&mut self, k: usize) {
+        self.intact[k - self.first] = false;
+    }
+    #[inline(always)]
     fn put(&mut self, k: usize, _i: usize, _j: usize, a: [f64; 9]) {
-        self.actions[k] = a;
+        self.actions[k - self.first] = a;
     }
 }
 
-/// Runs `blocks` (the kernel's blocks from number `first` on) on `path`; `intact` holds
-/// exactly their bonds' flags.
+/// The force and torque accumulators of one segment of [`SEGMENT`] particles.
+type Segment<'a> = (&'a mut [Vector3<f64>], &'a mut [Vector3<f64>]);
+
+/// Parallel without a buffer: one task of a [`Partition`], adding each bond's loads to the
+/// ends in the segments it owns (the other ends belong to other tasks, which evaluate the
+/// same bond for theirs). The flags are shared and read only; failures are collected and
+/// applied after the tasks.
+struct Owned<'a, 'b> {
+    intact: &'b [bool],
+    /// Per segment of particles: its accumulators if this task owns it.
+    segments: Vec<Option<Segment<'a>>>,
+    broken: Vec<u32>,
+}
+
+impl Sink for Owned<'_, '_> {
+    #[inline(always)]
+    fn intact(&self, k: usize) -> bool {
+        self.intact[k]
+    }
+    #[inline(always)]
+    fn fail(&mut self, k: usize) {
+        self.broken.push(k as u32);
+    }
+    #[inline(always)]
+    fn put(&mut self, _k: usize, i: usize, j: usize, a: [f64; 9]) {
+        let fj = Vector3::new(a[0], a[1], a[2]);
+        // The serial loop's additions, each at the end's owner.
+        if let Some((f, t)) = &mut self.segments[i / SEGMENT] {
+            f[i % SEGMENT] -= fj;
+            t[i % SEGMENT] += Vector3::new(a[3], a[4], a[5]);
+        }
+        if let Some((f, t)) = &mut self.segments[j / SEGMENT] {
+            f[j % SEGMENT] += fj;
+            t[j % SEGMENT] += Vector3::new(a[6], a[7], a[8]);
+        }
+    }
+}
+
+/// Runs the kernel's blocks numbered `which` (ascending) on `path`.
 fn run_path<S: Sink>(
     path: KernelPath,
     blocks: &[BondBlock],
-    first: usize,
+    which: Blocks,
     state: &State,
-    intact: &mut [bool],
     sink: &mut S,
 ) {
     match path {
-        KernelPath::Baseline => run::<4, S>(blocks, first, state, intact, sink),
-        KernelPath::Avx2 => run_avx2(blocks, first, state, intact, sink),
-        KernelPath::Avx512 => run_avx512(blocks, first, state, intact, sink),
+        KernelPath::Baseline => run::<4, S>(blocks, which, state, sink),
+        KernelPath::Avx2 => run_avx2(blocks, which, state, sink),
+        KernelPath::Avx512 => run_avx512(blocks, which, state, sink),
     }
+}
+
+/// Which blocks a run evaluates: a range of block numbers or a list of them, ascending.
+#[derive(Clone, Copy)]
+enum Blocks<'a> {
+    Range(usize, usize),
+    List(&'a [u32]),
 }
 
 /// The kernel compiled for AVX2 (the baseline clone where the CPU lacks it).
 #[multiversion(targets("x86_64+avx2+avx"))]
-fn run_avx2<S: Sink>(
-    blocks: &[BondBlock],
-    first: usize,
-    state: &State,
-    intact: &mut [bool],
-    sink: &mut S,
-) {
-    run::<4, S>(blocks, first, state, intact, sink)
+fn run_avx2<S: Sink>(blocks: &[BondBlock], which: Blocks, state: &State, sink: &mut S) {
+    run::<4, S>(blocks, which, state, sink)
 }
 
 /// The kernel compiled for AVX-512 (the baseline clone where the CPU lacks it).
 #[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl+avx2+avx"))]
-fn run_avx512<S: Sink>(
-    blocks: &[BondBlock],
-    first: usize,
-    state: &State,
-    intact: &mut [bool],
-    sink: &mut S,
-) {
-    run::<8, S>(blocks, first, state, intact, sink)
+fn run_avx512<S: Sink>(blocks: &[BondBlock], which: Blocks, state: &State, sink: &mut S) {
+    run::<8, S>(blocks, which, state, sink)
 }
 
 /// Lane `off..off + N` of a block row.
@@ -463,72 +664,81 @@ fn ldq<const N: usize>(rows: &[[f64; BLOCK]; 4], off: usize) -> QuatL<F64x<N>> {
     }
 }
 
-/// All bonds of `blocks` (the kernel's blocks from number `first` on) in lanes of `N`, in
-/// bond order.
+/// The bonds of the blocks `which` in lanes of `N`, in bond order.
 #[inline(always)]
-fn run<const N: usize, S: Sink>(
-    blocks: &[BondBlock],
-    first: usize,
-    state: &State,
-    intact: &mut [bool],
-    sink: &mut S,
-) {
-    let n = intact.len();
+fn run<const N: usize, S: Sink>(blocks: &[BondBlock], which: Blocks, state: &State, sink: &mut S) {
+    match which {
+        Blocks::Range(from, to) => {
+            for (bi, blk) in blocks.iter().enumerate().take(to).skip(from) {
+                run_block::<N, S>(bi, blk, state, sink);
+            }
+        }
+        Blocks::List(list) => {
+            for &bi in list {
+                let bi = bi as usize;
+                run_block::<N, S>(bi, &blocks[bi], state, sink);
+            }
+        }
+    }
+}
+
+/// The bonds of block number `bi` in lanes of `N`, in bond order.
+#[inline(always)]
+fn run_block<const N: usize, S: Sink>(bi: usize, blk: &BondBlock, state: &State, sink: &mut S) {
+    let n = state.n_bonds;
     let last_failure = state.failure.len() - 1;
-    for (bi, blk) in blocks.iter().enumerate() {
-        // The block's shared constants: its own entries, or the one entry all blocks use.
-        let attach_j = state.attach_j.get(first + bi).unwrap_or(&blk.attach_i);
-        let failure = &state.failure[(first + bi).min(last_failure)];
-        for off in (0..BLOCK).step_by(N) {
-            let base = bi * BLOCK + off;
-            if base >= n {
-                return;
+    // The block's shared constants: its own entries, or the one entry all blocks use.
+    let attach_j = state.attach_j.get(bi).unwrap_or(&blk.attach_i);
+    let failure = &state.failure[bi.min(last_failure)];
+    for off in (0..BLOCK).step_by(N) {
+        let base = bi * BLOCK + off;
+        if base >= n {
+            return;
+        }
+        let mut active = [0u64; N];
+        for (k, a) in active.iter_mut().enumerate() {
+            if base + k < n && sink.intact(base + k) {
+                *a = u64::MAX;
             }
-            let mut active = [0u64; N];
-            for (k, a) in active.iter_mut().enumerate() {
-                if base + k < n && intact[base + k] {
-                    *a = u64::MAX;
-                }
-            }
-            let active = MaskX(active);
-            if !F64x::<N>::any(active) {
+        }
+        let active = MaskX(active);
+        if !F64x::<N>::any(active) {
+            continue;
+        }
+        // The lane outputs go through memory, lane-major: stores of whole lanes are what
+        // makes LLVM's SLP vectoriser build the law in vector registers (extracting the
+        // lanes one by one for the sums instead makes it pack across components).
+        let (a, fails) = lanes::<N>(blk, attach_j, failure, off, state, active);
+        let mut out = LaneOut {
+            a: [
+                a.force_on_j_n.x.0,
+                a.force_on_j_n.y.0,
+                a.force_on_j_n.z.0,
+                a.moment_on_i_n_m.x.0,
+                a.moment_on_i_n_m.y.0,
+                a.moment_on_i_n_m.z.0,
+                a.moment_on_j_n_m.x.0,
+                a.moment_on_j_n_m.y.0,
+                a.moment_on_j_n_m.z.0,
+            ],
+            fails: fails.0,
+        };
+        std::hint::black_box(&mut out);
+        for k in 0..N {
+            if !MaskX::lane_set(active, k) {
                 continue;
             }
-            // The lane outputs go through memory, lane-major: stores of whole lanes are what
-            // makes LLVM's SLP vectoriser build the law in vector registers (extracting the
-            // lanes one by one for the sums instead makes it pack across components).
-            let (a, fails) = lanes::<N>(blk, attach_j, failure, off, state, active);
-            let mut out = LaneOut {
-                a: [
-                    a.force_on_j_n.x.0,
-                    a.force_on_j_n.y.0,
-                    a.force_on_j_n.z.0,
-                    a.moment_on_i_n_m.x.0,
-                    a.moment_on_i_n_m.y.0,
-                    a.moment_on_i_n_m.z.0,
-                    a.moment_on_j_n_m.x.0,
-                    a.moment_on_j_n_m.y.0,
-                    a.moment_on_j_n_m.z.0,
-                ],
-                fails: fails.0,
-            };
-            std::hint::black_box(&mut out);
-            for k in 0..N {
-                if !MaskX::lane_set(active, k) {
-                    continue;
-                }
-                if out.fails[k] != 0 {
-                    // Breakage is permanent; a broken bond carries nothing from now on.
-                    intact[base + k] = false;
-                    continue;
-                }
-                sink.put(
-                    base + k,
-                    blk.i[off + k] as usize,
-                    blk.j[off + k] as usize,
-                    std::array::from_fn(|c| out.a[c][k]),
-                );
+            if out.fails[k] != 0 {
+                // Breakage is permanent; a broken bond carries nothing from now on.
+                sink.fail(base + k);
+                continue;
             }
+            sink.put(
+                base + k,
+                blk.i[off + k] as usize,
+                blk.j[off + k] as usize,
+                std::array::from_fn(|c| out.a[c][k]),
+            );
         }
     }
 }
@@ -782,29 +992,48 @@ mod tests {
         }
     }
 
-    /// The parallel path (above PARALLEL_MIN_BONDS: per-bond buffer, gather per particle
-    /// over the CSR adjacency) on 2 threads gives the bits of the serial scalar sum.
-    /// Catches: a gather out of bond order, a wrong end in the CSR entry, a bond broken in
-    /// this step still gathered (its buffer entry is the last step's), a chunk offset error.
+    /// The parallel paths (above PARALLEL_MIN_BONDS) on 2 and 3 threads give the bits of
+    /// the serial scalar sum: the ownership partition on the lattice's own numbering (its
+    /// bonds of a segment are close in the bond list) and the buffer with the gather per
+    /// particle on the same block with its particles numbered at random (the partition
+    /// would evaluate most blocks twice). Catches, partition: a task that adds a foreign
+    /// end, skips an own end of a block it shares, or evaluates its blocks out of order; a
+    /// failure lost or applied during the step. Buffer: a gather out of bond order, a wrong
+    /// end in the CSR entry, a bond broken in this step still gathered (its buffer entry is
+    /// the last step's), a chunk offset error.
     #[test]
-    fn parallel_gather_gives_the_serial_bits() {
+    fn parallel_paths_give_the_serial_bits() {
         let params = Params::default();
-        let s = diamond_block(6, 4.25e-3, params.particle_radius_m);
-        let world = World::new(&params, &s).unwrap();
-        assert!(world.bonds().len() >= PARALLEL_MIN_BONDS + CHUNK_BONDS);
-        let (bonds, p) = disturbed(&world, 11);
-        let (_, mild) = disturbed_by(&world, 11, 0.01);
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(2)
-            .build()
-            .unwrap();
-        pool.install(|| {
-            let (failed, intact) = compare(&bonds, &mild, &p, KernelPath::detect());
-            assert!(
-                failed > 0 && intact > 1000,
-                "{failed} failed, {intact} intact"
-            );
-        });
+        let lattice = diamond_block(6, 4.25e-3, params.particle_radius_m);
+        let mut shuffled = lattice.clone();
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        for k in (1..shuffled.centres_m.len()).rev() {
+            let other = Uniform::new_inclusive(0, k).unwrap().sample(&mut rng);
+            shuffled.centres_m.swap(k, other);
+        }
+        for (s, partitioned) in [(lattice, true), (shuffled, false)] {
+            let world = World::new(&params, &s).unwrap();
+            assert!(world.bonds().len() >= PARALLEL_MIN_BONDS + CHUNK_BONDS);
+            let (bonds, p) = disturbed(&world, 11);
+            let (_, mild) = disturbed_by(&world, 11, 0.01);
+            for threads in [2, 3] {
+                let kernel = BondKernel::build(&bonds, p.len());
+                let part = Partition::build(&kernel.blocks, bonds.len(), p.len(), threads);
+                let ratio = part.evaluated / kernel.blocks.len() as f64;
+                assert_eq!(ratio <= MAX_DUPLICATION, partitioned, "{threads}: {ratio}");
+                let pool = rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .build()
+                    .unwrap();
+                pool.install(|| {
+                    let (failed, intact) = compare(&bonds, &mild, &p, KernelPath::detect());
+                    assert!(
+                        failed > 0 && intact > 1000,
+                        "{failed} failed, {intact} intact"
+                    );
+                });
+            }
+        }
     }
 
     /// Bonds whose attached frames at i and j differ and whose strengths differ from bond
