@@ -90,6 +90,54 @@ impl KernelPath {
     }
 }
 
+/// Where the force sums start: each particle's force and torque before the bonds add theirs
+/// (`World`'s force reset: the external loads and gravity).
+#[derive(Debug, Clone, Copy)]
+pub struct ForceBase<'a> {
+    /// External force per particle (N).
+    pub external_force_n: &'a [Vector3<f64>],
+    /// External torque per particle (N m).
+    pub external_torque_n_m: &'a [Vector3<f64>],
+    /// Mass per particle (kg).
+    pub mass_kg: &'a [f64],
+    /// Gravitational acceleration along -z (m/s^2).
+    pub gravity_m_s2: f64,
+}
+
+impl ForceBase<'_> {
+    /// Sets the accumulators of particles `from..from + force_n.len()`: F = F_ext - g m e_z,
+    /// T = T_ext (SPEC.md section 4, gravity along -z).
+    #[inline]
+    fn reset(&self, from: usize, force_n: &mut [Vector3<f64>], torque_n_m: &mut [Vector3<f64>]) {
+        let g = self.gravity_m_s2;
+        let to = from + force_n.len();
+        let fe = &self.external_force_n[from..to];
+        let te = &self.external_torque_n_m[from..to];
+        let m = &self.mass_kg[from..to];
+        for k in 0..force_n.len() {
+            force_n[k] = fe[k] - Vector3::z() * (g * m[k]);
+            torque_n_m[k] = te[k];
+        }
+    }
+
+    /// [`Self::reset`] of all particles, in parallel chunks of [`RESET_CHUNK`] from twice
+    /// that many particles on.
+    fn reset_all(&self, force_n: &mut [Vector3<f64>], torque_n_m: &mut [Vector3<f64>]) {
+        if force_n.len() >= 2 * RESET_CHUNK {
+            force_n
+                .par_chunks_mut(RESET_CHUNK)
+                .zip(torque_n_m.par_chunks_mut(RESET_CHUNK))
+                .enumerate()
+                .for_each(|(c, (f, t))| self.reset(c * RESET_CHUNK, f, t));
+        } else {
+            self.reset(0, force_n, torque_n_m);
+        }
+    }
+}
+
+/// Particles per parallel work item of the force reset outside the partitioned path.
+const RESET_CHUNK: usize = 8192;
+
 /// Hot constants of [`BLOCK`] bonds; lanes past the last bond repeat it (never used).
 /// What many bonds share bit for bit is kept apart ([`BondKernel`]'s `attach_j` and
 /// `failure`), so that the step streams 80 bytes per bond, not 168.
@@ -298,7 +346,61 @@ impl BondKernel {
         force_n: &mut [Vector3<f64>],
         torque_n_m: &mut [Vector3<f64>],
     ) {
+        self.sums(bonds, position_m, orientation, None, force_n, torque_n_m);
+    }
+
+    /// Sets `force_n` and `torque_n_m` to `base` ([`ForceBase::reset`]) plus the bond
+    /// forces and moments of all intact bonds, and breaks the bonds that fail: the force
+    /// reset and [`Self::accumulate`] in one call, so that the parallel path resets each
+    /// segment in the task that owns it (no pass of its own).
+    pub fn reset_and_accumulate(
+        &mut self,
+        bonds: &mut Bonds,
+        position_m: &[Vector3<f64>],
+        orientation: &[UnitQuaternion<f64>],
+        base: &ForceBase,
+        force_n: &mut [Vector3<f64>],
+        torque_n_m: &mut [Vector3<f64>],
+    ) {
+        self.sums(
+            bonds,
+            position_m,
+            orientation,
+            Some(base),
+            force_n,
+            torque_n_m,
+        );
+    }
+
+    /// [`Self::accumulate`], after the reset to `base` where given.
+    fn sums(
+        &mut self,
+        bonds: &mut Bonds,
+        position_m: &[Vector3<f64>],
+        orientation: &[UnitQuaternion<f64>],
+        base: Option<&ForceBase>,
+        force_n: &mut [Vector3<f64>],
+        torque_n_m: &mut [Vector3<f64>],
+    ) {
         self.ensure(bonds, position_m.len());
+        let threads = rayon::current_num_threads();
+        let partitioned =
+            !bonds.is_empty() && self.n_bonds >= PARALLEL_MIN_BONDS && threads > 1 && {
+                if self.partition.as_ref().is_none_or(|p| p.tasks != threads) {
+                    self.partition = Some(Partition::build(
+                        &self.blocks,
+                        self.n_bonds,
+                        self.n_particles,
+                        threads,
+                    ));
+                }
+                let p = self.partition.as_ref().expect("just built");
+                p.evaluated <= MAX_DUPLICATION * self.blocks.len() as f64
+            };
+        // The partitioned path resets in its tasks; the others first.
+        if let (Some(base), false) = (base, partitioned) {
+            base.reset_all(force_n, torque_n_m);
+        }
         if bonds.is_empty() {
             return;
         }
@@ -311,7 +413,6 @@ impl BondKernel {
             failure: &self.failure,
         };
         let intact = &mut bonds.intact;
-        let threads = rayon::current_num_threads();
         // One thread: the serial sums (the same bits as the parallel paths, without their
         // duplicated bonds or buffer).
         if self.n_bonds < PARALLEL_MIN_BONDS || threads == 1 {
@@ -320,26 +421,13 @@ impl BondKernel {
                 force_n,
                 torque_n_m,
             };
-            run_path(
-                path,
-                &self.blocks,
-                Blocks::Range(0, self.blocks.len()),
-                &state,
-                &mut sink,
-            );
+            let all = Blocks::Range(0, self.blocks.len());
+            run_path(path, &self.blocks, all, &state, &mut sink);
             return;
         }
         let tasks = threads;
-        if self.partition.as_ref().is_none_or(|p| p.tasks != tasks) {
-            self.partition = Some(Partition::build(
-                &self.blocks,
-                self.n_bonds,
-                self.n_particles,
-                tasks,
-            ));
-        }
-        let partition = self.partition.as_ref().expect("just built");
-        if partition.evaluated <= MAX_DUPLICATION * self.blocks.len() as f64 {
+        if partitioned {
+            let partition = self.partition.as_ref().expect("built above");
             // Each task owns whole segments of particles and evaluates, in bond order, the
             // blocks with a bond that ends in them: every particle sees the additions of the
             // serial loop in its order.
@@ -356,7 +444,14 @@ impl BondKernel {
             let broken: Vec<Vec<u32>> = tables
                 .into_par_iter()
                 .zip(partition.blocks.par_iter())
-                .map(|(segments, list)| {
+                .map(|(mut segments, list)| {
+                    if let Some(base) = base {
+                        for (s, seg) in segments.iter_mut().enumerate() {
+                            if let Some((f, t)) = seg {
+                                base.reset(s * SEGMENT, f, t);
+                            }
+                        }
+                    }
                     let mut sink = Owned {
                         intact: shared,
                         segments,
@@ -889,9 +984,18 @@ mod tests {
         bonds: &Bonds,
         p: &Particles,
     ) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Vec<bool>) {
-        let n = p.len();
-        let mut f = vec![Vector3::zeros(); n];
-        let mut t = vec![Vector3::zeros(); n];
+        let zeros = vec![Vector3::zeros(); p.len()];
+        scalar_reference_from(bonds, p, zeros.clone(), zeros)
+    }
+
+    /// [`scalar_reference`] with the sums starting from `f` and `t` instead of zero.
+    #[allow(clippy::needless_range_loop)]
+    fn scalar_reference_from(
+        bonds: &Bonds,
+        p: &Particles,
+        mut f: Vec<Vector3<f64>>,
+        mut t: Vec<Vector3<f64>>,
+    ) -> (Vec<Vector3<f64>>, Vec<Vector3<f64>>, Vec<bool>) {
         let mut intact = bonds.intact.clone();
         for k in 0..bonds.len() {
             if !intact[k] {
@@ -1034,6 +1138,65 @@ mod tests {
                 });
             }
         }
+    }
+
+    /// The force reset fused into the sums (`reset_and_accumulate`, as the time step calls
+    /// it) with external loads and gravity gives the bits of the reset F = F_ext - g m e_z,
+    /// T = T_ext (typed here) followed by the scalar sums in bond order, from accumulators
+    /// holding stale values, on 1 thread and on 2 (each task resets the segments it owns).
+    /// Catches: a segment left unreset (a stale force kept), the reset after or between the
+    /// bonds, another particle's base, gravity with the wrong sign.
+    #[test]
+    fn fused_reset_gives_the_reset_then_the_sums() {
+        let params = Params::default();
+        let s = diamond_block(6, 4.25e-3, params.particle_radius_m);
+        let world = World::new(&params, &s).unwrap();
+        let (bonds, mut p) = disturbed(&world, 13);
+        let (_, mild) = disturbed_by(&world, 13, 0.01);
+        let mut rng = ChaCha8Rng::seed_from_u64(13);
+        let u = Uniform::new(-1.0, 1.0).unwrap();
+        let mut v = |scale: f64| {
+            Vector3::new(u.sample(&mut rng), u.sample(&mut rng), u.sample(&mut rng)) * scale
+        };
+        for k in 0..p.len() {
+            p.external_force_n[k] = v(1e-2);
+            p.external_torque_n_m[k] = v(1e-5);
+        }
+        let g = 9.81;
+        let f0: Vec<_> = (0..p.len())
+            .map(|k| p.external_force_n[k] - Vector3::new(0.0, 0.0, g * p.mass_kg[k]))
+            .collect();
+        let (f_ref, t_ref, intact_ref) =
+            scalar_reference_from(&bonds, &p, f0, p.external_torque_n_m.clone());
+        let base = ForceBase {
+            external_force_n: &p.external_force_n,
+            external_torque_n_m: &p.external_torque_n_m,
+            mass_kg: &p.mass_kg,
+            gravity_m_s2: g,
+        };
+        for threads in [1, 2] {
+            let pool = rayon::ThreadPoolBuilder::new()
+                .num_threads(threads)
+                .build()
+                .unwrap();
+            pool.install(|| {
+                let mut b = bonds.clone();
+                let mut kernel = BondKernel::default();
+                let mut f = vec![Vector3::repeat(1e3); p.len()];
+                let mut t = vec![Vector3::repeat(-1e3); p.len()];
+                let (x, q) = (&mild.position_m, &mild.orientation);
+                kernel.reset_and_accumulate(&mut b, x, q, &base, &mut f, &mut t);
+                assert_eq!(b.intact, bonds.intact, "no bond fails in the warm-up state");
+                f.fill(Vector3::repeat(7.0));
+                t.fill(Vector3::repeat(-7.0));
+                let (x, q) = (&p.position_m, &p.orientation);
+                kernel.reset_and_accumulate(&mut b, x, q, &base, &mut f, &mut t);
+                assert_eq!(b.intact, intact_ref, "{threads} thread(s): intact flags");
+                assert_eq!(bits(&f), bits(&f_ref), "{threads} thread(s): forces");
+                assert_eq!(bits(&t), bits(&t_ref), "{threads} thread(s): torques");
+            });
+        }
+        assert!(bonds.intact_count() > intact_ref.iter().filter(|&&i| i).count());
     }
 
     /// Bonds whose attached frames at i and j differ and whose strengths differ from bond

@@ -14,8 +14,8 @@ use serde::{Deserialize, Serialize};
 use super::bond::{
     self, bond_gap_m, bond_gap_strain, bond_strain, reference_frame, BeamSection, Bonds, LocalLoads,
 };
-use super::bond_kernel::BondKernel;
 pub use super::bond_kernel::KernelPath;
+use super::bond_kernel::{BondKernel, ForceBase};
 use super::contact::{
     damping_ratio, effective_shear, effective_youngs, harmonic, ContactForce, ContactPair,
 };
@@ -203,13 +203,14 @@ pub(super) struct ParticleContact {
 enum Phase {
     /// Velocity Verlet kicks and drift, the platen-held particles' motion.
     Integration,
-    /// TBBM bond forces and their accumulation.
+    /// The force reset (external loads, gravity), TBBM bond forces and their accumulation
+    /// (one pass of the bond kernel).
     Bonds,
     /// Particle-particle contacts, including the neighbour list.
     Contacts,
     /// Particle-platen contacts.
     Platens,
-    /// Force reset, global damping, held particles' reactions.
+    /// Global damping, held particles' reactions.
     Other,
 }
 
@@ -219,13 +220,13 @@ enum Phase {
 pub struct PhaseTimes {
     /// Velocity Verlet kicks and drift, the platen-held particles' motion (s).
     pub integration_s: f64,
-    /// TBBM bond forces and their accumulation (s).
+    /// The force reset, TBBM bond forces and their accumulation (s).
     pub bonds_s: f64,
     /// Particle-particle contacts, including neighbour-list updates (s).
     pub contacts_s: f64,
     /// Particle-platen contacts (s).
     pub platens_s: f64,
-    /// Force reset, global damping, held particles' reactions (s).
+    /// Global damping, held particles' reactions (s).
     pub other_s: f64,
 }
 
@@ -729,38 +730,7 @@ impl World {
     /// [`Self::compute_forces`], calling `mark` at the end of each phase.
     #[inline(always)]
     fn compute_forces_marked(&mut self, h: f64, mark: &mut impl FnMut(Phase)) {
-        let g = self.params.gravity_m_s2;
-        {
-            let p = &mut self.particles;
-            let reset = |(f, t, fe, te, m): ResetChunk| {
-                for k in 0..f.len() {
-                    f[k] = fe[k] - Vector3::z() * (g * m[k]);
-                    t[k] = te[k];
-                }
-            };
-            let parts = (
-                &mut p.force_n[..],
-                &mut p.torque_n_m[..],
-                &p.external_force_n[..],
-                &p.external_torque_n_m[..],
-                &p.mass_kg[..],
-            );
-            if parts.0.len() >= 2 * RESET_CHUNK {
-                let (f, t, fe, te, m) = parts;
-                (
-                    f.par_chunks_mut(RESET_CHUNK),
-                    t.par_chunks_mut(RESET_CHUNK),
-                    fe.par_chunks(RESET_CHUNK),
-                    te.par_chunks(RESET_CHUNK),
-                    m.par_chunks(RESET_CHUNK),
-                )
-                    .into_par_iter()
-                    .for_each(reset);
-            } else {
-                reset(parts);
-            }
-        }
-        mark(Phase::Other);
+        // The force reset and the bond forces in one pass of the kernel.
         self.bond_forces();
         mark(Phase::Bonds);
         let rebuilt = self.contact_forces(h);
@@ -791,14 +761,22 @@ impl World {
         mark(Phase::Other);
     }
 
-    /// TBBM bond forces of the intact bonds added to the particles' accumulators, failing
-    /// bonds broken (the bond kernel; the same bits for any thread count).
+    /// The force reset (external loads and gravity) and the TBBM bond forces of the intact
+    /// bonds in the particles' accumulators, failing bonds broken (the bond kernel; the
+    /// same bits for any thread count).
     fn bond_forces(&mut self) {
         let p = &mut self.particles;
-        self.bond_kernel.accumulate(
+        let base = ForceBase {
+            external_force_n: &p.external_force_n,
+            external_torque_n_m: &p.external_torque_n_m,
+            mass_kg: &p.mass_kg,
+            gravity_m_s2: self.params.gravity_m_s2,
+        };
+        self.bond_kernel.reset_and_accumulate(
             &mut self.bonds,
             &p.position_m,
             &p.orientation,
+            &base,
             &mut p.force_n,
             &mut p.torque_n_m,
         );
@@ -1563,20 +1541,6 @@ const PAIR_CHUNK: usize = 4096;
 /// Platen candidates per parallel work item; below twice this the platen loop runs on one
 /// thread.
 const PLATEN_CHUNK: usize = 256;
-
-/// Particles per parallel work item of the force reset; below twice this it runs on one
-/// thread.
-const RESET_CHUNK: usize = 8192;
-
-/// One chunk of the arrays of the force reset: forces, torques, external forces and
-/// torques, masses.
-type ResetChunk<'a> = (
-    &'a mut [Vector3<f64>],
-    &'a mut [Vector3<f64>],
-    &'a [Vector3<f64>],
-    &'a [Vector3<f64>],
-    &'a [f64],
-);
 
 #[cfg(test)]
 mod tests {
