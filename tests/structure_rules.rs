@@ -335,3 +335,17 @@ fn lines_up_to_4096_characters_are_read() {
         other => panic!("a 4097-character line must be refused, got {other:?}"),
     }
 }
+
+/// The spherical agglomerate is spread about its centroid, which is the origin: the mean of
+/// the 120 centres is zero to round-off (1e-15 m against centres of about 10 mm).
+#[test]
+fn the_spherical_agglomerate_is_centred_on_the_origin() {
+    for seed in [1, 2] {
+        let s = agglomerate_fmu::structure::spherical_random(2e-3, seed).unwrap();
+        let centroid = s.centres_m.iter().sum::<Vector3<f64>>() / s.len() as f64;
+        assert!(
+            centroid.norm() < 1e-15,
+            "seed {seed}: centroid {centroid:?}"
+        );
+    }
+}
