@@ -632,27 +632,19 @@ impl BlockLu {
         };
         self.stats.ldlt_factorizations += 1;
         let t0 = Instant::now();
-        let len = symbolic.len_val();
         // Single precision first (SINGLE_PRECISION_FACTOR); a zero or non-finite pivot
         // there falls back to double.
         let single = SINGLE_PRECISION_FACTOR && {
             self.sym_values32.clear();
             self.sym_values32
                 .extend(self.sym_values.iter().map(|&v| v as f32));
-            self.chol_values32.resize(len, 0.0);
-            let mat = SparseColMatRef::new(sym, &self.sym_values32);
-            symbolic
-                .factorize_numeric_ldlt(
-                    &mut self.chol_values32,
-                    mat,
-                    Side::Lower,
-                    LdltRegularization::default(),
-                    Par::Seq,
-                    MemStack::new(scratch),
-                    Default::default(),
-                )
-                .is_ok()
-                && self.chol_values32.iter().all(|v| v.is_finite())
+            numeric_ldlt(
+                symbolic,
+                sym,
+                &self.sym_values32,
+                &mut self.chol_values32,
+                scratch,
+            ) && self.chol_values32.iter().all(|v| v.is_finite())
         };
         self.single = single;
         let ok = if single {
@@ -660,19 +652,13 @@ impl BlockLu {
             true
         } else {
             self.chol_values32 = Vec::new();
-            self.chol_values.resize(len, 0.0);
-            let mat = SparseColMatRef::new(sym, &self.sym_values);
-            symbolic
-                .factorize_numeric_ldlt(
-                    &mut self.chol_values,
-                    mat,
-                    Side::Lower,
-                    LdltRegularization::default(),
-                    Par::Seq,
-                    MemStack::new(scratch),
-                    Default::default(),
-                )
-                .is_ok()
+            numeric_ldlt(
+                symbolic,
+                sym,
+                &self.sym_values,
+                &mut self.chol_values,
+                scratch,
+            )
         };
         report.factorizations += 1;
         report.factorization_time_s += t0.elapsed().as_secs_f64();
@@ -849,6 +835,31 @@ pub fn diagonal_scales<'a>(
         [mean(0).unwrap_or(1.0), mean(1).unwrap_or(1.0)],
         mean(0).unwrap_or(0.0),
     )
+}
+
+/// The numeric LDL^T (faer, sequential, no regularisation) of the lower triangle `values`
+/// of pattern `sym` into `out` (resized to the symbolic factor's length), in the precision
+/// of `T` (f64, or f32 for the single-precision preconditioner). False if faer reports a
+/// zero pivot.
+fn numeric_ldlt<T: faer::traits::ComplexField>(
+    symbolic: &SymbolicCholesky<usize>,
+    sym: SymbolicSparseColMatRef<'_, usize>,
+    values: &[T],
+    out: &mut Vec<T>,
+    scratch: &mut MemBuffer,
+) -> bool {
+    out.resize(symbolic.len_val(), T::zero_impl());
+    symbolic
+        .factorize_numeric_ldlt(
+            out,
+            SparseColMatRef::new(sym, values),
+            Side::Lower,
+            LdltRegularization::default(),
+            Par::Seq,
+            MemStack::new(scratch),
+            Default::default(),
+        )
+        .is_ok()
 }
 
 /// A trial increment away from equilibrium for `n_free` free particles (translations up to
