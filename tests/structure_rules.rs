@@ -65,12 +65,14 @@ fn a_name_with_a_separator_is_a_file() {
 
 /// Writes `bytes` to a fresh file in the temporary folder and builds it as a structure.
 fn build_file(tag: &str, bytes: &[u8]) -> (String, Result<Structure, StructureError>) {
-    let dir = std::env::temp_dir().join(format!("agg-structure-rules-{}", std::process::id()));
+    // One folder per test (tests run in parallel), removed afterwards.
+    let dir =
+        std::env::temp_dir().join(format!("agg-structure-rules-{}-{tag}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let path = dir.join(format!("{tag}.csv"));
     std::fs::write(&path, bytes).unwrap();
     let result = StructureKind::File(path.clone()).build(params());
-    std::fs::remove_file(&path).unwrap();
+    std::fs::remove_dir_all(&dir).unwrap();
     (path.display().to_string(), result)
 }
 
