@@ -523,7 +523,7 @@ impl BondKernel {
     /// reset. Single-threaded; the same bits as the scalar law (module docs).
     pub(crate) fn trial_loads(
         &mut self,
-        bonds: &mut Bonds,
+        bonds: &Bonds,
         position_m: &[Vector3<f64>],
         orientation: &[UnitQuaternion<f64>],
         actions: &mut Vec<[f64; 9]>,

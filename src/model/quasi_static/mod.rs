@@ -1162,7 +1162,7 @@ impl World {
         // `bond::deformation`, `local_loads` and `action`; its failure test is the squared
         // form of `bond::fails`), summed here in bond order.
         self.bond_kernel.trial_loads(
-            &mut self.bonds,
+            &self.bonds,
             &self.particles.position_m,
             &self.particles.orientation,
             &mut e.bond_actions,
