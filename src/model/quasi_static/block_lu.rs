@@ -522,7 +522,7 @@ fn sub_mul6(t: &mut Block, l: &Block, u: &Block) {
 #[cfg(test)]
 mod tests {
     use super::super::sparse::BlockLu as SparseLu;
-    use super::super::{Eval, QuasiStaticReport, World};
+    use super::super::{QuasiStaticReport, World};
     use super::*;
     use crate::model::Params;
     use crate::structure::{Structure, StructureKind};
@@ -533,20 +533,9 @@ mod tests {
     /// co-rotational terms) with the top platen at `u_m`, assembled into module `sparse`'s
     /// matrix, and the residual (zero on pinned particles).
     fn assembled(w: &mut World, u_m: f64, trial_m: f64) -> (SparseLu, Vec<f64>, Vec<bool>) {
-        let layout = w.layout();
-        let c = w.committed();
-        let du = super::super::sparse::trial_increment(layout.free.len(), trial_m);
         let mut lu = SparseLu::default();
-        w.set_trial(&layout, &c, &du, u_m, 1.0);
-        let mut e = Eval::default();
-        w.evaluate(&layout, &c, &du, 1.0, &mut e, Some(&mut lu));
-        let mut r = e.r.clone();
-        for (k, &p) in e.pinned.iter().enumerate() {
-            if p {
-                r[6 * k..6 * k + 6].fill(0.0);
-            }
-        }
-        (lu, r, e.pinned)
+        let (r, pinned) = super::super::sparse::trial_tangent(w, &mut lu, u_m, trial_m);
+        (lu, r, pinned)
     }
 
     /// The block LU and faer's LU with row pivoting (module `sparse`) solve the same

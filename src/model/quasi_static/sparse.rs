@@ -880,9 +880,35 @@ pub(super) fn trial_increment(n_free: usize, trial_m: f64) -> Vec<f64> {
         .collect()
 }
 
+/// The residual of `w` at its committed state plus the fixed trial increment
+/// ([`trial_increment`], translations up to `trial_m`) with the top platen at `u_m`, zero on
+/// pinned particles, and which particles are pinned; the tangent goes into `lu` (the tests
+/// of this module and of `block_lu`).
+#[cfg(test)]
+pub(super) fn trial_tangent(
+    w: &mut super::World,
+    lu: &mut BlockLu,
+    u_m: f64,
+    trial_m: f64,
+) -> (Vec<f64>, Vec<bool>) {
+    let layout = w.layout();
+    let c = w.committed();
+    let du = trial_increment(layout.free.len(), trial_m);
+    w.set_trial(&layout, &c, &du, u_m, 1.0);
+    let mut e = super::Eval::default();
+    w.evaluate(&layout, &c, &du, 1.0, &mut e, Some(lu));
+    let mut r = e.r.clone();
+    for (k, &p) in e.pinned.iter().enumerate() {
+        if p {
+            r[6 * k..6 * k + 6].fill(0.0);
+        }
+    }
+    (r, e.pinned)
+}
+
 #[cfg(test)]
 mod tests {
-    use super::super::{Eval, World};
+    use super::super::World;
     use super::*;
     use crate::model::Params;
     use crate::structure::StructureKind;
@@ -898,26 +924,16 @@ mod tests {
         let params = Params::default();
         let s = structure.build(&params).unwrap();
         let mut w = World::new(&params, &s).unwrap();
-        let layout = w.layout();
-        let c = w.committed();
-        let du = trial_increment(layout.free.len(), trial_m);
         let mut lu = BlockLu::default();
         lu.set_method_override(Some(method));
-        match std::env::var("QL_ORDERING").as_deref() {
-            Ok("amd") => lu.ordering = Ordering::Amd,
-            Ok("nd") => lu.ordering = Ordering::NestedDissection,
-            _ => {}
-        }
-        w.set_trial(&layout, &c, &du, u_m, 1.0);
-        let mut e = Eval::default();
-        w.evaluate(&layout, &c, &du, 1.0, &mut e, Some(&mut lu));
-        let mut r = e.r.clone();
-        for (k, &p) in e.pinned.iter().enumerate() {
-            if p {
-                r[6 * k..6 * k + 6].fill(0.0);
-            }
-        }
+        let (r, _) = trial_tangent(&mut w, &mut lu, u_m, trial_m);
         (lu, r)
+    }
+
+    /// ||a - b|| / ||a||.
+    fn relative_difference(a: &[f64], b: &[f64]) -> f64 {
+        let d: f64 = a.iter().zip(b).map(|(x, y)| (x - y).powi(2)).sum();
+        (d / a.iter().map(|x| x * x).sum::<f64>()).sqrt()
     }
 
     /// ||K x - r|| / ||r|| with the regularised K of the last factorisation.
@@ -984,13 +1000,7 @@ mod tests {
             relative_residual(&lu, &x_lu, &r),
             relative_residual(&it, &x_it, &r),
         );
-        let diff = x_lu
-            .iter()
-            .zip(&x_it)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt()
-            / x_lu.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let diff = relative_difference(&x_lu, &x_it);
         println!("residual LU {res_lu:.2e}, iterative {res_it:.2e} ({} iterations); solutions differ by {diff:.2e}", s.iterative_iterations);
         assert!(res_lu < 1e-9 && res_it < 1e-9);
         assert!(diff < 1e-7);
@@ -1028,13 +1038,7 @@ mod tests {
         assert_eq!(it.stats().lu_fallbacks, 0);
         // With the LU instance's K_30 (same pattern and regularisation), not `it`'s own.
         let res = relative_residual(&lu, &x_it, &r);
-        let diff = x_lu
-            .iter()
-            .zip(&x_it)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum::<f64>()
-            .sqrt()
-            / x_lu.iter().map(|a| a * a).sum::<f64>().sqrt();
+        let diff = relative_difference(&x_lu, &x_it);
         println!(
             "stale preconditioner: {} GMRES iterations, residual {res:.2e}, differs from the LU solution by {diff:.2e}",
             it.stats().iterative_iterations
