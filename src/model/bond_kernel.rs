@@ -108,7 +108,12 @@ impl ForceBase<'_> {
     /// Sets the accumulators of particles `from..from + force_n.len()`: F = F_ext - g m e_z,
     /// T = T_ext (SPEC.md section 4, gravity along -z).
     #[inline]
-    fn reset(&self, from: usize, force_n: &mut [Vector3<f64>], torque_n_m: &mut [Vector3<f64>]) {
+    pub(crate) fn reset(
+        &self,
+        from: usize,
+        force_n: &mut [Vector3<f64>],
+        torque_n_m: &mut [Vector3<f64>],
+    ) {
         let g = self.gravity_m_s2;
         let to = from + force_n.len();
         let fe = &self.external_force_n[from..to];

@@ -185,6 +185,7 @@ use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use super::bond_kernel::ForceBase;
 use super::neighbor::NeighborList;
 use super::particles::Constraint;
 use super::{ModelError, World};
@@ -1138,17 +1139,18 @@ impl World {
             lu.set_positions(layout.free.iter().map(|&i| x[i].into()));
         }
         let theta = |k: usize| Vector3::new(du[6 * k + 3], du[6 * k + 4], du[6 * k + 5]);
-        let g = self.params.gravity_m_s2;
         let p = &self.particles;
-        e.forces.clear();
-        e.torques.clear();
-        let mut scale: f64 = 0.0;
-        for i in 0..n_p {
-            let f = p.external_force_n[i] - Vector3::z() * (g * p.mass_kg[i]);
-            scale = scale.max(f.norm());
-            e.forces.push(f);
-            e.torques.push(p.external_torque_n_m[i]);
+        // External loads and gravity: the explicit step's force reset.
+        e.forces.resize(n_p, Vector3::zeros());
+        e.torques.resize(n_p, Vector3::zeros());
+        ForceBase {
+            external_force_n: &p.external_force_n,
+            external_torque_n_m: &p.external_torque_n_m,
+            mass_kg: &p.mass_kg,
+            gravity_m_s2: self.params.gravity_m_s2,
         }
+        .reset(0, &mut e.forces, &mut e.torques);
+        let mut scale: f64 = e.forces.iter().map(|f| f.norm()).fold(0.0, f64::max);
         // Connected components through intact bonds and active contacts, and whether each is
         // anchored (a platen contact or a held particle): the singular-case rule.
         let mut groups = std::mem::take(&mut e.groups);
