@@ -360,16 +360,17 @@ fn normalized_l<T: Lane>(q: QuatL<T>) -> QuatL<T> {
     }
 }
 
-/// Rotation vector (axis times angle, rad) of unit quaternions, in (-pi, pi]. Lanes where
-/// `exact` is clear and the angle is not small get the series value anyway (their result
-/// is not used: broken bonds).
+/// Rotation vector (axis times angle, rad) of unit quaternions, in (-pi, pi], and the lanes
+/// whose value is not exact: where `exact` is clear and the angle is not small, the lane
+/// gets the series value anyway (the caller recomputes it or does not use it).
 ///
 /// Angle = 2 atan2(s, w); the vector is v * 2 atan(x) / (x w) with x = s / w. For the small
 /// rotations of bonds the series of atan(x)/x (error below x^10/11 < 1e-14 for x < 0.05)
 /// avoids the atan2 call and the square root, for all lanes at once; the rare lanes beyond
-/// take the exact form, one by one.
+/// take the exact form, one by one, where `exact` is set. With `exact` clear in every lane
+/// the exact form is not compiled in, and the vector code has no branch.
 #[inline(always)]
-pub(crate) fn rotation_vector_l<T: Lane>(q: QuatL<T>, exact: T::Mask) -> V3<T> {
+pub(crate) fn rotation_vector_l<T: Lane>(q: QuatL<T>, exact: T::Mask) -> (V3<T>, T::Mask) {
     let q = q.negate_where(q.w.lt(T::splat(0.0)));
     let (w, v) = (
         q.w,
@@ -393,6 +394,7 @@ pub(crate) fn rotation_vector_l<T: Lane>(q: QuatL<T>, exact: T::Mask) -> V3<T> {
         z: v.z * f,
     };
     let large = !small & exact;
+    let inexact = !small & !exact;
     if T::any(large) {
         for k in 0..T::LANES {
             if T::mask_lane(large, k) {
@@ -404,7 +406,7 @@ pub(crate) fn rotation_vector_l<T: Lane>(q: QuatL<T>, exact: T::Mask) -> V3<T> {
             }
         }
     }
-    out
+    (out, inexact)
 }
 
 /// Square root of unit quaternions (half the rotation), without trigonometry:
@@ -419,7 +421,7 @@ fn half_rotation_l<T: Lane>(q: QuatL<T>) -> QuatL<T> {
 /// Rotation vector of one unit quaternion (the one-lane [`rotation_vector_l`]).
 #[cfg(test)]
 fn rotation_vector(q: &UnitQuaternion<f64>) -> Vector3<f64> {
-    rotation_vector_l(QuatL::of(q), true).vector()
+    rotation_vector_l(QuatL::of(q), true).0.vector()
 }
 
 /// Half the rotation of one unit quaternion (the one-lane [`half_rotation_l`]).
@@ -484,9 +486,13 @@ pub(crate) struct BondInputL<T> {
 
 /// Co-rotated deformation of a lane of bonds (SPEC.md section 2, total formulation): the one
 /// law behind [`deformation`] (one lane) and the bond kernel (4 or 8 lanes). `exact` marks
-/// the lanes whose large-angle rotation vectors must be exact (intact bonds).
+/// the lanes whose large-angle rotation vectors are computed exactly; the mask returned
+/// marks the others that are beyond the series range (their deformation is not exact).
 #[inline(always)]
-pub(crate) fn deformation_l<T: Lane>(b: &BondInputL<T>, exact: T::Mask) -> DeformationL<T> {
+pub(crate) fn deformation_l<T: Lane>(
+    b: &BondInputL<T>,
+    exact: T::Mask,
+) -> (DeformationL<T>, T::Mask) {
     let chord = V3 {
         x: b.x_j.x - b.x_i.x,
         y: b.x_j.y - b.x_i.y,
@@ -550,13 +556,16 @@ pub(crate) fn deformation_l<T: Lane>(b: &BondInputL<T>, exact: T::Mask) -> Defor
     // Attached frames relative to the co-rotated one: conj(mean) end_i = conj(half) and
     // conj(mean) end_j = half (end_j = end_i half half, up to the sign of the quaternion).
     let align_inv = align.conj();
-    DeformationL {
+    let (theta_i, inexact_i) = rotation_vector_l(qmul_a0(&align_inv, &half.conj()), exact);
+    let (theta_j, inexact_j) = rotation_vector_l(qmul_a0(&align_inv, &half), exact);
+    let d = DeformationL {
         frame,
         current_length_m,
         stretch_m: current_length_m - b.length_m,
-        theta_i: rotation_vector_l(qmul_a0(&align_inv, &half.conj()), exact),
-        theta_j: rotation_vector_l(qmul_a0(&align_inv, &half), exact),
-    }
+        theta_i,
+        theta_j,
+    };
+    (d, inexact_i | inexact_j)
 }
 
 /// What the deformation of one bond depends on (SPEC.md section 2, total formulation): the
@@ -584,7 +593,7 @@ pub struct BondGeometry {
 /// Co-rotated deformation of a bond from the particle states (SPEC.md section 2, total
 /// formulation). The one-lane [`deformation_l`].
 pub fn deformation(g: &BondGeometry) -> BondDeformation {
-    let d = deformation_l(
+    let (d, _) = deformation_l(
         &BondInputL {
             x_i: V3::of(&g.x_i),
             x_j: V3::of(&g.x_j),

@@ -16,7 +16,9 @@
 //! stored: the formulation is total, so reports recompute them from the particle state.
 //!
 //! Instruction sets: the kernel is compiled three times, for baseline x86-64 (SSE2, lanes of
-//! 4), AVX2 (lanes of 4) and AVX-512 (lanes of 8), and the best one the CPU has is chosen at
+//! 4), AVX2 (lanes of 8, two `ymm` registers per value: with lanes of 4, LLVM's SLP
+//! vectoriser built half the law in `xmm` pairs) and AVX-512 (lanes of 8), and the best one
+//! the CPU has is chosen at
 //! run time ([`KernelPath::detect`], with the `multiversion` crate: the library runs on any
 //! x86-64). Every lane does the same IEEE operations in the same order and nothing is fused
 //! (no FMA), so the three give the same bits (test `kernel_paths_give_the_same_bits`).
@@ -56,7 +58,7 @@ const CHUNK_BONDS: usize = 1024;
 pub enum KernelPath {
     /// Baseline x86-64 (SSE2), lanes of 4 bonds.
     Baseline,
-    /// AVX2, lanes of 4 bonds.
+    /// AVX2, lanes of 8 bonds (two 4-wide registers per value).
     Avx2,
     /// AVX-512 (F, DQ, VL), lanes of 8 bonds.
     Avx512,
@@ -809,10 +811,12 @@ enum Blocks<'a> {
     List(&'a [u32]),
 }
 
-/// The kernel compiled for AVX2 (the baseline clone where the CPU lacks it).
+/// The kernel compiled for AVX2 (the baseline clone where the CPU lacks it), in lanes of 8:
+/// LLVM then computes every operation in whole `ymm` registers (lanes of 4 left about half
+/// the arithmetic in `xmm` pairs and cost 30 % more instructions per bond, docs/bond_kernel.md).
 #[multiversion(targets("x86_64+avx2+avx"))]
 fn run_avx2<S: Sink>(blocks: &[BondBlock], which: Blocks, state: &State, sink: &mut S) {
-    run::<4, S>(blocks, which, state, sink)
+    run::<8, S>(blocks, which, state, sink)
 }
 
 /// The kernel compiled for AVX-512 (the baseline clone where the CPU lacks it).
@@ -882,23 +886,27 @@ fn run_block<const N: usize, S: Sink>(bi: usize, blk: &BondBlock, state: &State,
         }
         // The lane outputs go through memory, lane-major: stores of whole lanes are what
         // makes LLVM's SLP vectoriser build the law in vector registers (extracting the
-        // lanes one by one for the sums instead makes it pack across components).
-        let (a, fails) = lanes::<N>(blk, attach_j, failure, off, state, active);
+        // lanes one by one for the sums instead makes it pack across components). The law
+        // runs with the series rotation vectors in every lane (no branch inside the vector
+        // code); the rare intact bonds beyond the series range are recomputed one by one.
+        let (a, fails, inexact) = lanes::<N>(blk, attach_j, failure, off, state, MaskX([0; N]));
         let mut out = LaneOut {
-            a: [
-                a.force_on_j_n.x.0,
-                a.force_on_j_n.y.0,
-                a.force_on_j_n.z.0,
-                a.moment_on_i_n_m.x.0,
-                a.moment_on_i_n_m.y.0,
-                a.moment_on_i_n_m.z.0,
-                a.moment_on_j_n_m.x.0,
-                a.moment_on_j_n_m.y.0,
-                a.moment_on_j_n_m.z.0,
-            ],
+            a: action_rows(&a),
             fails: fails.0,
         };
         std::hint::black_box(&mut out);
+        let redo = inexact & active;
+        if F64x::<N>::any(redo) {
+            for k in 0..N {
+                if MaskX::lane_set(redo, k) {
+                    let (a, fails) = exact_lane(blk, attach_j, failure, off + k, state);
+                    for (row, v) in out.a.iter_mut().zip(a) {
+                        row[k] = v;
+                    }
+                    out.fails[k] = if fails { u64::MAX } else { 0 };
+                }
+            }
+        }
         for k in 0..N {
             if !MaskX::lane_set(active, k) {
                 continue;
@@ -937,7 +945,41 @@ impl<const N: usize> MaskX<N> {
     }
 }
 
-/// Loads and failure mask of the `N` bonds `off..off + N` of a block.
+/// The lane rows of a lane group's loads: force on j, moment on i, moment on j.
+#[inline(always)]
+fn action_rows<const N: usize>(a: &bond::ActionL<F64x<N>>) -> [[f64; N]; 9] {
+    [
+        a.force_on_j_n.x.0,
+        a.force_on_j_n.y.0,
+        a.force_on_j_n.z.0,
+        a.moment_on_i_n_m.x.0,
+        a.moment_on_i_n_m.y.0,
+        a.moment_on_i_n_m.z.0,
+        a.moment_on_j_n_m.x.0,
+        a.moment_on_j_n_m.y.0,
+        a.moment_on_j_n_m.z.0,
+    ]
+}
+
+/// Loads (the rows of [`action_rows`]) and failure flag of bond `off` of a block with exact
+/// rotation vectors: one lane of the same law, out of line (rare: bonds turned by more
+/// than about 0.1 rad).
+#[cold]
+#[inline(never)]
+fn exact_lane(
+    blk: &BondBlock,
+    attach_j: &[[f64; BLOCK]; 4],
+    failure: &FailureBlock,
+    off: usize,
+    state: &State,
+) -> ([f64; 9], bool) {
+    let (a, fails, _) = lanes::<1>(blk, attach_j, failure, off, state, MaskX([u64::MAX]));
+    (action_rows(&a).map(|r| r[0]), MaskX::lane_set(fails, 0))
+}
+
+/// Loads and failure mask of the `N` bonds `off..off + N` of a block, and the lanes whose
+/// rotation vectors are beyond the series range and not `exact` (their loads are not
+/// exact).
 #[inline(always)]
 fn lanes<const N: usize>(
     blk: &BondBlock,
@@ -945,8 +987,8 @@ fn lanes<const N: usize>(
     failure: &FailureBlock,
     off: usize,
     state: &State,
-    active: MaskX<N>,
-) -> (bond::ActionL<F64x<N>>, MaskX<N>) {
+    exact: MaskX<N>,
+) -> (bond::ActionL<F64x<N>>, MaskX<N>, MaskX<N>) {
     // Gather the particle states of both ends.
     let mut x = [[[0.0; N]; 3]; 2];
     let mut q = [[[0.0; N]; 4]; 2];
@@ -983,7 +1025,7 @@ fn lanes<const N: usize>(
         attach_j: ldq(attach_j, off),
         length_m: ld(&blk.length_m, off),
     };
-    let d = deformation_l(&input, active);
+    let (d, inexact) = deformation_l(&input, exact);
     let c = CoefficientsL {
         axial_n_m: ld(&blk.axial_n_m, off),
         torsion_n_m_rad: ld(&blk.torsion_n_m_rad, off),
@@ -992,7 +1034,7 @@ fn lanes<const N: usize>(
     };
     let loads = local_loads_l(&c, &d);
     let fails = fails_l(&loads, failure, off);
-    (action_l(&loads, &d.frame), fails)
+    (action_l(&loads, &d.frame), fails, inexact)
 }
 
 /// The SPEC.md section 2 failure test of [`bond::fails`] in squared form, per lane:

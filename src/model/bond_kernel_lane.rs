@@ -1,6 +1,7 @@
 //! Lane types for the bond kernel: the force law of [`super::bond`] is written once, generic
 //! over a [`Lane`] of `f64` values, and runs with `f64` itself (one bond: the public scalar
-//! functions) and with [`F64x`] (4 or 8 bonds side by side: the kernel of
+//! functions) and with [`F64x`] (4 or 8 bonds side by side, or 1 for the kernel's exact
+//! recompute of a bond: the kernel of
 //! [`super::bond_kernel`]).
 //!
 //! Owns: the lane arithmetic. [`F64x`] is a plain array whose operations are loops over its
