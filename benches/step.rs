@@ -110,15 +110,14 @@ fn bench(name: &str, structure: &Structure, reps: usize, threads: usize, quick: 
     println!(
         "{name:<18} {n:>7} particles {bonds:>7} bonds {threads} thread(s): {:>9.2} us/step \
          (median {:>9.2}), {:>6.1} ns/bond-step (median {:>6.1}); phases: bonds {:.0} %, \
-         contacts {:.0} %, platens {:.0} %, integration {:.0} %, other {:.0} %",
+         contacts {:.0} %, particles {:.0} %, other {:.0} %",
         best * 1e6,
         median * 1e6,
         best / bonds as f64 * 1e9,
         median / bonds as f64 * 1e9,
         share(phases.bonds_s),
         share(phases.contacts_s),
-        share(phases.platens_s),
-        share(phases.integration_s),
+        share(phases.particles_s),
         share(phases.other_s),
     );
     if threads == 1 {

@@ -4,6 +4,8 @@
 //!
 //! Owns: candidate pairs and their contact history. Does not compute forces.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+
 use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -25,6 +27,72 @@ pub struct NeighborList {
     reference_m: Vec<Vector3<f64>>,
     /// Number of rebuilds so far.
     pub rebuilds: u64,
+    /// Which build of the pair list this is: unique in the process for each rebuild, kept by
+    /// clones (the same pairs), 0 for a list not built in this process (a new or
+    /// deserialised one; [`Self::id`] gives it one). Lets a derived table of the pairs (the
+    /// world's pair adjacency) know whether it is still the table of these pairs. Not state.
+    #[serde(skip)]
+    id: u64,
+}
+
+/// The last id given to a build of a pair list ([`NeighborList::id`]).
+static LAST_LIST_ID: AtomicU64 = AtomicU64::new(0);
+
+/// A new, process-wide unique id for a build of a pair list (never 0).
+fn next_list_id() -> u64 {
+    LAST_LIST_ID.fetch_add(1, Ordering::Relaxed) + 1
+}
+
+/// For each particle the neighbour pairs it is in, in increasing pair order: a compressed
+/// sparse row table over the sorted pairs of a [`NeighborList`] (built by
+/// [`PairAdjacency::refresh`]). An entry is 2 k for pair k = (i, j) at its first particle i,
+/// 2 k + 1 at its second j. A per-particle gather over it sees each particle's pairs in the
+/// order of a loop over the pairs, so it adds their contributions in the same order.
+#[derive(Debug, Clone, Default)]
+pub struct PairAdjacency {
+    /// The [`NeighborList::id`] this table was built for (0: none).
+    list_id: u64,
+    /// Particle i's entries are `entries[offsets[i]..offsets[i + 1]]`.
+    offsets: Vec<u32>,
+    /// Pair index times 2, plus 1 at the pair's second particle.
+    entries: Vec<u32>,
+}
+
+impl PairAdjacency {
+    /// Rebuilds the table if it was not built for this build of `list` with `n` particles
+    /// (counting sort of the pair ends, in pair order).
+    pub fn refresh(&mut self, list: &mut NeighborList, n: usize) {
+        let id = list.id();
+        if self.list_id == id && self.offsets.len() == n + 1 {
+            return;
+        }
+        self.offsets.clear();
+        self.offsets.resize(n + 1, 0);
+        for &(i, j) in &list.pairs {
+            self.offsets[i as usize + 1] += 1;
+            self.offsets[j as usize + 1] += 1;
+        }
+        for k in 0..n {
+            self.offsets[k + 1] += self.offsets[k];
+        }
+        self.entries.clear();
+        self.entries.resize(2 * list.pairs.len(), 0);
+        let mut fill: Vec<u32> = self.offsets[..n].to_vec();
+        for (k, &(i, j)) in list.pairs.iter().enumerate() {
+            for (end, p) in [(0, i), (1, j)] {
+                let slot = &mut fill[p as usize];
+                self.entries[*slot as usize] = 2 * k as u32 + end;
+                *slot += 1;
+            }
+        }
+        self.list_id = id;
+    }
+
+    /// The entries of particle `i` (see [`PairAdjacency`]).
+    #[inline]
+    pub fn of(&self, i: usize) -> &[u32] {
+        &self.entries[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
 }
 
 impl NeighborList {
@@ -36,24 +104,43 @@ impl NeighborList {
             skin_m,
             reference_m: Vec::new(),
             rebuilds: 0,
+            id: 0,
         }
+    }
+
+    /// This build's process-wide unique id (see the field), given one now if it has none.
+    pub fn id(&mut self) -> u64 {
+        if self.id == 0 {
+            self.id = next_list_id();
+        }
+        self.id
     }
 
     /// Rebuilds the list if any particle moved more than skin/2 since the last build.
     /// Returns whether it rebuilt.
     pub fn update(&mut self, positions: &[Vector3<f64>], radii: &[f64]) -> bool {
-        let limit2 = (0.5 * self.skin_m).powi(2);
-        let moved = |(p, r): (&Vector3<f64>, &Vector3<f64>)| (p - r).norm_squared() > limit2;
-        let stale = self.reference_m.len() != positions.len()
-            || if positions.len() >= PARALLEL_PARTICLES {
-                positions.par_iter().zip(&self.reference_m).any(moved)
-            } else {
-                positions.iter().zip(&self.reference_m).any(moved)
-            };
+        let moved = self.moves().any_moved(positions);
+        self.update_known(positions, radii, moved)
+    }
+
+    /// [`Self::update`] where the caller has already tested the positions with
+    /// [`Self::moves`] (`moved`: some particle moved more than skin/2), e.g. in the pass
+    /// that moved them: rebuilds if it did or if the list was built for another particle
+    /// count. Returns whether it rebuilt.
+    pub fn update_known(&mut self, positions: &[Vector3<f64>], radii: &[f64], moved: bool) -> bool {
+        let stale = moved || self.reference_m.len() != positions.len();
         if stale {
             self.rebuild(positions, radii);
         }
         stale
+    }
+
+    /// The staleness test of [`Self::update`], for any range of particles.
+    pub fn moves(&self) -> Moves<'_> {
+        Moves {
+            reference_m: &self.reference_m,
+            limit2_m2: (0.5 * self.skin_m).powi(2),
+        }
     }
 
     /// Rebuilds the candidate list on a cell grid and carries the history of pairs that
@@ -182,6 +269,40 @@ impl NeighborList {
         self.history_m = history;
         self.reference_m = positions.to_vec();
         self.rebuilds += 1;
+        self.id = next_list_id();
+    }
+}
+
+/// The neighbour list's staleness test ([`NeighborList::moves`]): has a particle moved
+/// more than half the skin from where it was at the last build?
+#[derive(Debug, Clone, Copy)]
+pub struct Moves<'a> {
+    /// Positions at the last build (m).
+    reference_m: &'a [Vector3<f64>],
+    /// (skin/2)^2 (m^2).
+    limit2_m2: f64,
+}
+
+impl<'a> Moves<'a> {
+    /// Particle i at `x` (m) has moved more than skin/2; false if the list has no
+    /// reference for it (a list built for another particle count is stale anyway).
+    #[inline(always)]
+    pub fn moved(&self, i: usize, x: &Vector3<f64>) -> bool {
+        self.reference_m
+            .get(i)
+            .is_some_and(|r| (x - r).norm_squared() > self.limit2_m2)
+    }
+
+    /// Some particle at `positions` (m, all of them) has moved more than skin/2; in
+    /// parallel from [`PARALLEL_PARTICLES`] particles.
+    pub fn any_moved(&self, positions: &[Vector3<f64>]) -> bool {
+        let moved =
+            |(p, r): (&Vector3<f64>, &Vector3<f64>)| (p - r).norm_squared() > self.limit2_m2;
+        if positions.len() >= PARALLEL_PARTICLES {
+            positions.par_iter().zip(self.reference_m).any(moved)
+        } else {
+            positions.iter().zip(self.reference_m).any(moved)
+        }
     }
 }
 

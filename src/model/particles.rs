@@ -4,7 +4,6 @@
 //! torque accumulators, constraints. Does not compute forces.
 
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
-use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 /// How a particle moves.
@@ -71,18 +70,228 @@ pub struct Particles {
 /// thread.
 pub const PARTICLE_CHUNK: usize = 2048;
 
-/// One chunk of the arrays [`Particles::integrate`] works on.
-type IntegrateChunk<'a> = (
-    &'a mut [Vector3<f64>],
-    &'a mut [Vector3<f64>],
-    &'a mut [Vector3<f64>],
-    &'a mut [UnitQuaternion<f64>],
-    &'a [Vector3<f64>],
-    &'a [Vector3<f64>],
-    &'a [f64],
-    &'a [f64],
-    &'a [f64],
-);
+/// Something a parallel pass over particles can cut in two ([`for_each_chunk`]): views of
+/// the arrays of a range of consecutive particles.
+pub(super) trait Split: Sized + Send {
+    /// Number of particles.
+    fn len(&self) -> usize;
+    /// The first `mid` particles and the rest.
+    fn split_at(self, mid: usize) -> (Self, Self);
+}
+
+/// Runs `f` on pieces of `c` of [`PARTICLE_CHUNK`] to twice that many particles, in
+/// parallel (rayon's join), or on all of `c` at once below twice [`PARTICLE_CHUNK`]; returns
+/// whether `f` returned true for any piece. Each particle is in exactly one piece, so a
+/// pass whose particles do not depend on one another gives the same bits for any number
+/// of threads.
+pub(super) fn for_each_chunk<C: Split>(c: C, f: &(impl Fn(C) -> bool + Sync)) -> bool {
+    let n = c.len();
+    if n < 2 * PARTICLE_CHUNK {
+        return f(c);
+    }
+    let mid = n / PARTICLE_CHUNK / 2 * PARTICLE_CHUNK;
+    let (a, b) = c.split_at(mid);
+    let (a, b) = rayon::join(|| for_each_chunk(a, f), || for_each_chunk(b, f));
+    a || b
+}
+
+/// The arrays of the velocity Verlet passes for the particles `start..start + len`
+/// ([`Particles::motion_mut`]).
+pub(super) struct MotionChunk<'a> {
+    /// Index of the first particle.
+    pub start: usize,
+    /// Positions (m).
+    pub position_m: &'a mut [Vector3<f64>],
+    /// Velocities (m/s).
+    pub velocity_m_s: &'a mut [Vector3<f64>],
+    /// Angular velocities (rad/s).
+    pub angular_velocity_rad_s: &'a mut [Vector3<f64>],
+    /// Orientations.
+    pub orientation: &'a mut [UnitQuaternion<f64>],
+    /// Force accumulators (N).
+    pub force_n: &'a mut [Vector3<f64>],
+    /// Torque accumulators (N m).
+    pub torque_n_m: &'a mut [Vector3<f64>],
+    /// 1/m, 0 for held particles (1/kg).
+    pub inv_mass_per_kg: &'a [f64],
+    /// 1/I, 0 for held particles (1/(kg m^2)).
+    pub inv_inertia_per_kg_m2: &'a [f64],
+    /// 1 for free particles, 0 for held ones.
+    pub mobility: &'a [f64],
+}
+
+impl Split for MotionChunk<'_> {
+    fn len(&self) -> usize {
+        self.position_m.len()
+    }
+
+    fn split_at(self, mid: usize) -> (Self, Self) {
+        let (x0, x1) = self.position_m.split_at_mut(mid);
+        let (v0, v1) = self.velocity_m_s.split_at_mut(mid);
+        let (w0, w1) = self.angular_velocity_rad_s.split_at_mut(mid);
+        let (q0, q1) = self.orientation.split_at_mut(mid);
+        let (f0, f1) = self.force_n.split_at_mut(mid);
+        let (t0, t1) = self.torque_n_m.split_at_mut(mid);
+        let (im0, im1) = self.inv_mass_per_kg.split_at(mid);
+        let (ii0, ii1) = self.inv_inertia_per_kg_m2.split_at(mid);
+        let (m0, m1) = self.mobility.split_at(mid);
+        (
+            MotionChunk {
+                start: self.start,
+                position_m: x0,
+                velocity_m_s: v0,
+                angular_velocity_rad_s: w0,
+                orientation: q0,
+                force_n: f0,
+                torque_n_m: t0,
+                inv_mass_per_kg: im0,
+                inv_inertia_per_kg_m2: ii0,
+                mobility: m0,
+            },
+            MotionChunk {
+                start: self.start + mid,
+                position_m: x1,
+                velocity_m_s: v1,
+                angular_velocity_rad_s: w1,
+                orientation: q1,
+                force_n: f1,
+                torque_n_m: t1,
+                inv_mass_per_kg: im1,
+                inv_inertia_per_kg_m2: ii1,
+                mobility: m1,
+            },
+        )
+    }
+}
+
+impl MotionChunk<'_> {
+    /// The particles of the chunk in order, each as its [`Motion`] (zipped iterators: no
+    /// bounds checks).
+    #[inline(always)]
+    pub fn iter_mut(&mut self) -> impl Iterator<Item = Motion<'_>> {
+        self.position_m
+            .iter_mut()
+            .zip(self.velocity_m_s.iter_mut())
+            .zip(self.angular_velocity_rad_s.iter_mut())
+            .zip(self.orientation.iter_mut())
+            .zip(self.force_n.iter_mut().zip(self.torque_n_m.iter_mut()))
+            .zip(
+                (self.inv_mass_per_kg.iter())
+                    .zip(self.inv_inertia_per_kg_m2)
+                    .zip(self.mobility),
+            )
+            .map(|(((((x, v), w), q), (f, t)), ((im, ii), mob))| Motion {
+                position_m: x,
+                velocity_m_s: v,
+                angular_velocity_rad_s: w,
+                orientation: q,
+                force_n: f,
+                torque_n_m: t,
+                inv_mass_per_kg: *im,
+                inv_inertia_per_kg_m2: *ii,
+                mobility: *mob,
+            })
+    }
+}
+
+/// One particle's entries of a [`MotionChunk`].
+pub(super) struct Motion<'a> {
+    /// Position (m).
+    pub position_m: &'a mut Vector3<f64>,
+    /// Velocity (m/s).
+    pub velocity_m_s: &'a mut Vector3<f64>,
+    /// Angular velocity (rad/s).
+    pub angular_velocity_rad_s: &'a mut Vector3<f64>,
+    /// Orientation.
+    pub orientation: &'a mut UnitQuaternion<f64>,
+    /// Force accumulator (N).
+    pub force_n: &'a mut Vector3<f64>,
+    /// Torque accumulator (N m).
+    pub torque_n_m: &'a mut Vector3<f64>,
+    /// 1/m, 0 if held (1/kg).
+    pub inv_mass_per_kg: f64,
+    /// 1/I, 0 if held (1/(kg m^2)).
+    pub inv_inertia_per_kg_m2: f64,
+    /// 1 free, 0 held.
+    pub mobility: f64,
+}
+
+/// The per-particle constants beside a [`MotionChunk`] ([`Particles::motion_mut`]), all
+/// particles.
+pub(super) struct ParticleConstants<'a> {
+    /// Radii (m).
+    pub radius_m: &'a [f64],
+    /// Masses (kg).
+    pub mass_kg: &'a [f64],
+    /// Moments of inertia (kg m^2).
+    pub inertia_kg_m2: &'a [f64],
+    /// Constraints.
+    pub constraint: &'a [Constraint],
+}
+
+/// Which velocity Verlet passes a pass over the particles makes over a step `dt_s`
+/// ([`VerletStep::apply`]): the closing half kick of the step that computed the current
+/// forces (`close`), then the opening half kick and the drift of the next step (`open`).
+#[derive(Debug, Clone, Copy)]
+pub(super) struct VerletStep {
+    dt_s: f64,
+    half_s: f64,
+    close: bool,
+    open: bool,
+}
+
+impl VerletStep {
+    /// The passes over a step `dt_s`.
+    pub fn new(dt_s: f64, close: bool, open: bool) -> Self {
+        Self {
+            dt_s,
+            half_s: 0.5 * dt_s,
+            close,
+            open,
+        }
+    }
+
+    /// Whether the pass moves the particles (the drift).
+    pub fn drifts(&self) -> bool {
+        self.open
+    }
+
+    /// The step (s).
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
+    }
+
+    /// The passes for the particle `m` with force `f` (N) and torque `t` (N m), each half
+    /// kick written v += F (1/m dt/2), w += T (1/I dt/2) with the precomputed 1/m and 1/I.
+    /// Held particles keep their state without a branch in the kicks and the drift:
+    /// 1/m = 1/I = mobility = 0. The rotation is the exponential map of
+    /// [`rotation_quaternion`].
+    #[inline(always)]
+    pub fn apply(&self, m: &mut Motion, f: &Vector3<f64>, t: &Vector3<f64>) {
+        let (v, w) = (&mut *m.velocity_m_s, &mut *m.angular_velocity_rad_s);
+        // Velocity Verlet half kick (SPEC.md section 4), once or twice.
+        let (dv, dw) = (
+            f * (m.inv_mass_per_kg * self.half_s),
+            t * (m.inv_inertia_per_kg_m2 * self.half_s),
+        );
+        if self.close {
+            *v += dv;
+            *w += dw;
+        }
+        if self.open {
+            *v += dv;
+            *w += dw;
+            let h = self.dt_s * m.mobility;
+            *m.position_m += *v * h;
+            // Held particles (h = 0) and exact rest skip the rotation: their
+            // orientation keeps its bits instead of being renormalised.
+            let theta = *w * h;
+            if theta != Vector3::zeros() {
+                *m.orientation = rotate(&theta, m.orientation);
+            }
+        }
+    }
+}
 
 impl Particles {
     /// Spheres at rest with the given centres and radii and density (kg/m^3).
@@ -173,75 +382,45 @@ impl Particles {
         self.integrate(dt_s, true, false);
     }
 
-    /// The velocity Verlet passes over a step `dt_s`: the closing half kick of the step
-    /// that computed the current forces (`close`), then the opening half kick and the drift
-    /// of the next step (`open`), each half kick written v += F (1/m dt/2), w += T (1/I
-    /// dt/2) with the precomputed 1/m and 1/I. Held particles keep their state without a
-    /// branch in the kicks and the drift: 1/m = 1/I = mobility = 0. The rotation is the
-    /// exponential map of [`rotation_quaternion`]. In parallel above [`PARTICLE_CHUNK`]
-    /// particles (each particle on its own: the same bits for any thread count).
+    /// The velocity Verlet passes over a step `dt_s` ([`VerletStep`]). In parallel above
+    /// [`PARTICLE_CHUNK`] particles (each particle on its own: the same bits for any thread
+    /// count).
     fn integrate(&mut self, dt_s: f64, close: bool, open: bool) {
-        self.ensure_motion_factors();
-        let n = self.len();
-        let half = 0.5 * dt_s;
-        let parts = (
-            &mut self.velocity_m_s[..],
-            &mut self.angular_velocity_rad_s[..],
-            &mut self.position_m[..],
-            &mut self.orientation[..],
-            &self.force_n[..],
-            &self.torque_n_m[..],
-            &self.inv_mass_per_kg[..],
-            &self.inv_inertia_per_kg_m2[..],
-            &self.mobility[..],
-        );
-        let work = |(v, w, x, q, f, t, im, ii, mob): IntegrateChunk| {
-            let per_particle = v
-                .iter_mut()
-                .zip(w.iter_mut())
-                .zip(x.iter_mut())
-                .zip(q.iter_mut())
-                .zip(f.iter().zip(t))
-                .zip(im.iter().zip(ii).zip(mob));
-            for (((((v, w), x), q), (f, t)), ((im, ii), mob)) in per_particle {
-                // Velocity Verlet half kick (SPEC.md section 4), once or twice.
-                let (dv, dw) = (f * (im * half), t * (ii * half));
-                if close {
-                    *v += dv;
-                    *w += dw;
-                }
-                if open {
-                    *v += dv;
-                    *w += dw;
-                    let h = dt_s * mob;
-                    *x += *v * h;
-                    // Held particles (h = 0) and exact rest skip the rotation: their
-                    // orientation keeps its bits instead of being renormalised.
-                    let theta = *w * h;
-                    if theta != Vector3::zeros() {
-                        *q = rotate(&theta, q);
-                    }
-                }
+        let step = VerletStep::new(dt_s, close, open);
+        let (motion, _) = self.motion_mut();
+        for_each_chunk(motion, &|mut c: MotionChunk| {
+            for mut m in c.iter_mut() {
+                let (f, t) = (*m.force_n, *m.torque_n_m);
+                step.apply(&mut m, &f, &t);
             }
-        };
-        if n >= 2 * PARTICLE_CHUNK {
-            let (v, w, x, q, f, t, im, ii, mob) = parts;
-            (
-                v.par_chunks_mut(PARTICLE_CHUNK),
-                w.par_chunks_mut(PARTICLE_CHUNK),
-                x.par_chunks_mut(PARTICLE_CHUNK),
-                q.par_chunks_mut(PARTICLE_CHUNK),
-                f.par_chunks(PARTICLE_CHUNK),
-                t.par_chunks(PARTICLE_CHUNK),
-                im.par_chunks(PARTICLE_CHUNK),
-                ii.par_chunks(PARTICLE_CHUNK),
-                mob.par_chunks(PARTICLE_CHUNK),
-            )
-                .into_par_iter()
-                .for_each(work);
-        } else {
-            work(parts);
-        }
+            false
+        });
+    }
+
+    /// The arrays of the velocity Verlet passes as one [`MotionChunk`] of all particles
+    /// (the motion factors refreshed if missing), and the per-particle constants.
+    pub(super) fn motion_mut(&mut self) -> (MotionChunk<'_>, ParticleConstants<'_>) {
+        self.ensure_motion_factors();
+        (
+            MotionChunk {
+                start: 0,
+                position_m: &mut self.position_m,
+                velocity_m_s: &mut self.velocity_m_s,
+                angular_velocity_rad_s: &mut self.angular_velocity_rad_s,
+                orientation: &mut self.orientation,
+                force_n: &mut self.force_n,
+                torque_n_m: &mut self.torque_n_m,
+                inv_mass_per_kg: &self.inv_mass_per_kg,
+                inv_inertia_per_kg_m2: &self.inv_inertia_per_kg_m2,
+                mobility: &self.mobility,
+            },
+            ParticleConstants {
+                radius_m: &self.radius_m,
+                mass_kg: &self.mass_kg,
+                inertia_kg_m2: &self.inertia_kg_m2,
+                constraint: &self.constraint,
+            },
+        )
     }
 
     /// Refreshes the motion factors if they do not match the particle count (a state
@@ -276,7 +455,7 @@ pub const EXP_SERIES_MAX_ANGLE_RAD: f64 = 1e-2;
 /// (cos(|theta|/2), sin(|theta|/2) / |theta| theta). Below [`EXP_SERIES_MAX_ANGLE_RAD`] by
 /// the Taylor series of both factors in |theta|^2 through the |theta|^4 terms (no square
 /// root, no sine or cosine), beyond it by the closed form.
-#[inline]
+#[inline(always)]
 pub fn rotation_quaternion(theta: &Vector3<f64>) -> Quaternion<f64> {
     let t2 = theta.norm_squared();
     let (c, s) = if t2 < EXP_SERIES_MAX_ANGLE_RAD * EXP_SERIES_MAX_ANGLE_RAD {
@@ -301,7 +480,7 @@ const NEWTON_NORMALISE_MAX_DEVIATION: f64 = 1e-8;
 /// exp(theta/2) q, renormalised: by the factor (3 - |p|^2) / 2 (one Newton step of
 /// 1/sqrt(|p|^2) from 1; the product of unit quaternions is unit to round-off), by the
 /// square root where |p|^2 is further from 1 (an orientation set from outside).
-#[inline]
+#[inline(always)]
 pub fn rotate(theta: &Vector3<f64>, q: &UnitQuaternion<f64>) -> UnitQuaternion<f64> {
     let p = rotation_quaternion(theta) * q.as_ref();
     let n2 = p.norm_squared();

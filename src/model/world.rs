@@ -19,8 +19,10 @@ use super::bond_kernel::{BondKernel, ForceBase};
 use super::contact::{
     damping_ratio, effective_shear, effective_youngs, harmonic, ContactForce, ContactPair,
 };
-use super::neighbor::NeighborList;
-use super::particles::{Constraint, Particles};
+use super::neighbor::{Moves, NeighborList, PairAdjacency};
+use super::particles::{
+    for_each_chunk, Constraint, MotionChunk, ParticleConstants, Particles, Split, VerletStep,
+};
 use super::platen::{PlatenPath, PlatenPlanes, PlatenSide, Platens};
 use super::{ModelError, Params};
 use crate::structure::{cluster_labels, Structure};
@@ -201,16 +203,15 @@ pub(super) struct ParticleContact {
 /// A phase of the time step, as [`World::profile_steps`] times them.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Phase {
-    /// Velocity Verlet kicks and drift, the platen-held particles' motion.
-    Integration,
     /// The force reset (external loads, gravity), TBBM bond forces and their accumulation
     /// (one pass of the bond kernel).
     Bonds,
-    /// Particle-particle contacts, including the neighbour list.
+    /// The neighbour list and the particle-particle contacts' evaluation.
     Contacts,
-    /// Particle-platen contacts.
-    Platens,
-    /// Global damping, held particles' reactions.
+    /// The per-particle pass: the pair contacts' sums, the platen contacts, global damping,
+    /// the velocity Verlet kicks and drift (and a run's first kick and drift).
+    Particles,
+    /// The platen-held particles' motion, the platen reactions, warnings.
     Other,
 }
 
@@ -218,22 +219,21 @@ enum Phase {
 /// [`World::profile_steps`].
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct PhaseTimes {
-    /// Velocity Verlet kicks and drift, the platen-held particles' motion (s).
-    pub integration_s: f64,
     /// The force reset, TBBM bond forces and their accumulation (s).
     pub bonds_s: f64,
-    /// Particle-particle contacts, including neighbour-list updates (s).
+    /// Neighbour-list updates and the particle-particle contacts' evaluation (s).
     pub contacts_s: f64,
-    /// Particle-platen contacts (s).
-    pub platens_s: f64,
-    /// Global damping, held particles' reactions (s).
+    /// The per-particle pass: pair-contact sums, platen contacts, global damping, velocity
+    /// Verlet kicks and drift (s).
+    pub particles_s: f64,
+    /// The platen-held particles' motion, the platen reactions, warnings (s).
     pub other_s: f64,
 }
 
 impl PhaseTimes {
     /// The sum of all phases (s).
     pub fn total_s(&self) -> f64 {
-        self.integration_s + self.bonds_s + self.contacts_s + self.platens_s + self.other_s
+        self.bonds_s + self.contacts_s + self.particles_s + self.other_s
     }
 }
 
@@ -264,9 +264,22 @@ pub struct World {
     /// Scratch flags: the pair of the neighbour list touches this step (not state).
     #[serde(skip)]
     pair_touching: Vec<bool>,
-    /// Scratch buffer of per-candidate platen contributions (not state).
+    /// Number of touching pairs in `pair_touching` (not state).
     #[serde(skip)]
-    platen_contacts: Vec<PlatenForce>,
+    pairs_touching: usize,
+    /// The neighbour pairs of each particle, for the per-particle sums of the pair
+    /// contacts; refreshed from the neighbour list when a pair touches (not state).
+    #[serde(skip)]
+    pair_adjacency: PairAdjacency,
+    /// Scratch buffer of what each platen candidate adds to the reactions (not state).
+    #[serde(skip)]
+    platen_sums: Vec<PlatenSum>,
+    /// Within a run of steps: whether the last drift moved a particle by more than half the
+    /// neighbour skin (the neighbour list's staleness test, made in the drift pass); `None`
+    /// outside a run or after a pass without drift (then the list tests the positions
+    /// itself). Not state.
+    #[serde(skip)]
+    neighbors_moved: Option<bool>,
     /// Warnings for the user (structure checks at build, contact-range checks while
     /// stepping), drained by [`World::take_warnings`]; not state.
     #[serde(skip)]
@@ -440,7 +453,10 @@ impl World {
             bond_kernel: BondKernel::default(),
             pair_forces: Vec::new(),
             pair_touching: Vec::new(),
-            platen_contacts: Vec::new(),
+            pairs_touching: 0,
+            pair_adjacency: PairAdjacency::default(),
+            platen_sums: Vec::new(),
+            neighbors_moved: None,
             warnings,
             quasi_static: Default::default(),
         };
@@ -648,7 +664,7 @@ impl World {
     /// Runs `steps` time steps of the time step in use with the top platen moving down at
     /// `platen_speed_m_s` from where it is, and returns the wall time spent in each phase.
     /// For benchmarks (`benches/step.rs`): the same code path as [`Self::advance`], with a
-    /// clock read at each phase boundary (about 20 ns each, 6 per step).
+    /// clock read at each phase boundary (about 20 ns each, 5 per step).
     pub fn profile_steps(&mut self, steps: u64, platen_speed_m_s: f64) -> PhaseTimes {
         let mut times = PhaseTimes::default();
         let h = self.dt_s;
@@ -658,14 +674,14 @@ impl World {
             let s = (now - last).as_secs_f64();
             last = now;
             match phase {
-                Phase::Integration => times.integration_s += s,
                 Phase::Bonds => times.bonds_s += s,
                 Phase::Contacts => times.contacts_s += s,
-                Phase::Platens => times.platens_s += s,
+                Phase::Particles => times.particles_s += s,
                 Phase::Other => times.other_s += s,
             }
         };
         self.particles.refresh_motion_factors();
+        self.neighbors_moved = None;
         for k in 0..steps {
             let u = self.platens.displacement_m + platen_speed_m_s * h;
             self.step_marked(h, u, platen_speed_m_s, k == 0, k + 1 == steps, &mut mark);
@@ -697,26 +713,27 @@ impl World {
     ) {
         if first {
             self.particles.kick_drift(h);
+            self.neighbors_moved = None;
+            mark(Phase::Particles);
         }
         self.platens.displacement_m = u_m;
         self.platens.velocity_m_s = v_m_s;
         let p = &mut self.particles;
+        let moves = self.neighbors.moves();
         for k in 0..p.held.len() {
             let i = p.held[k] as usize;
             if p.constraint[i] == Constraint::TopPlaten {
                 p.position_m[i] = p.initial_position_m[i] - Vector3::z() * u_m;
                 p.velocity_m_s[i] = -Vector3::z() * v_m_s;
+                // The drift's staleness test covers these particles' old positions only.
+                if let Some(moved) = &mut self.neighbors_moved {
+                    *moved |= moves.moved(i, &p.position_m[i]);
+                }
             }
         }
-        mark(Phase::Integration);
-        self.compute_forces_marked(h, mark);
-        if last {
-            self.particles.kick(h);
-        } else {
-            self.particles.full_kick_drift(h);
-        }
+        mark(Phase::Other);
+        self.forces_and_motion(h, Some(VerletStep::new(h, true, !last)), mark);
         self.steps += 1;
-        mark(Phase::Integration);
     }
 
     /// Forces and torques at the current positions; `h` advances the tangential histories.
@@ -724,40 +741,33 @@ impl World {
     /// refreshed first.
     fn compute_forces(&mut self, h: f64) {
         self.particles.refresh_motion_factors();
-        self.compute_forces_marked(h, &mut |_| {});
+        self.neighbors_moved = None;
+        self.forces_and_motion(h, None, &mut |_| {});
     }
 
-    /// [`Self::compute_forces`], calling `mark` at the end of each phase.
+    /// The forces and torques at the current state, then the velocity Verlet passes
+    /// `verlet` (none outside a step), calling `mark` at the end of each phase. Three
+    /// passes, each in parallel for large worlds: the bond kernel (with the force reset),
+    /// the pair contacts into a per-pair buffer, and one pass over the particles that adds
+    /// the pair contacts (gathered per particle in pair order), the platen contacts and
+    /// the damping and integrates. Every particle sees the additions of a loop over the
+    /// bonds, then the pairs, then both platens (bottom first), then the damping: the same
+    /// bits for any thread count.
     #[inline(always)]
-    fn compute_forces_marked(&mut self, h: f64, mark: &mut impl FnMut(Phase)) {
+    fn forces_and_motion(
+        &mut self,
+        h: f64,
+        verlet: Option<VerletStep>,
+        mark: &mut impl FnMut(Phase),
+    ) {
         // The force reset and the bond forces in one pass of the kernel.
         self.bond_forces();
         mark(Phase::Bonds);
         let rebuilt = self.contact_forces(h);
         mark(Phase::Contacts);
-        self.platen_forces(h, rebuilt);
-        mark(Phase::Platens);
-        let p = &mut self.particles;
-        let damping = self.params.global_damping_per_s;
-        if damping > 0.0 {
-            // Only free particles: held ones move with the platens, and their reaction
-            // must not include an artificial drag.
-            for i in (0..p.len()).filter(|&i| p.constraint[i] == Constraint::Free) {
-                let m = p.mass_kg[i];
-                let inertia = p.inertia_kg_m2[i];
-                p.force_n[i] -= p.velocity_m_s[i] * (damping * m);
-                p.torque_n_m[i] -= p.angular_velocity_rad_s[i] * (damping * inertia);
-            }
-        }
-        // Reactions of particles held by the platens, in increasing order.
-        for &i in &p.held {
-            let i = i as usize;
-            match p.constraint[i] {
-                Constraint::TopPlaten => self.platens.top_reaction_n += p.force_n[i].z,
-                Constraint::BottomPlaten => self.platens.bottom_reaction_n -= p.force_n[i].z,
-                _ => {}
-            }
-        }
+        self.particle_pass(h, rebuilt, verlet);
+        mark(Phase::Particles);
+        self.reactions();
         mark(Phase::Other);
     }
 
@@ -835,26 +845,34 @@ impl World {
     /// The Hertz-Mindlin constants of particle i against a platen (R* = r_i, m* = m_i: the
     /// platen is flat and kinematic).
     pub(super) fn platen_contact_pair(&self, i: usize) -> ContactPair {
-        platen_contact_pair(&self.particles, &self.materials, &self.params, i)
+        let p = &self.particles;
+        platen_contact_pair(&self.materials, &self.params, p.radius_m[i], p.mass_kg[i])
     }
 
     /// Hertz-Mindlin particle-particle contacts over the neighbour list: each pair's
-    /// contribution in parallel (above [`PAIR_CHUNK`] pairs) into a per-pair buffer, then
-    /// accumulated in pair order (the same bits for any thread count). Returns whether the
+    /// contribution in parallel (above [`PAIR_CHUNK`] pairs) into a per-pair buffer, added
+    /// to the particles by [`Self::particle_pass`]. The neighbour list tests its staleness
+    /// itself unless the drift has done so (`neighbors_moved`). Returns whether the
     /// neighbour list was rebuilt.
     fn contact_forces(&mut self, h: f64) -> bool {
-        let rebuilt = self
-            .neighbors
-            .update(&self.particles.position_m, &self.particles.radius_m);
+        let (x, r) = (&self.particles.position_m, &self.particles.radius_m);
+        let rebuilt = match self.neighbors_moved.take() {
+            Some(moved) => self.neighbors.update_known(x, r, moved),
+            None => self.neighbors.update(x, r),
+        };
         let n_pairs = self.neighbors.pairs.len();
         self.pair_forces.resize(n_pairs, PairForce::default());
         self.pair_touching.resize(n_pairs, false);
         let (p, mat, params) = (&self.particles, &self.materials, &self.params);
         let pairs = &self.neighbors.pairs;
+        let warn = !self.overlap_warned;
+        // A chunk's touching pairs and the first of them (pair index) beyond the Hertz range.
         let work = |start: usize,
                     history: &mut [Vector3<f64>],
                     touching: &mut [bool],
-                    out: &mut [PairForce]| {
+                    out: &mut [PairForce]|
+         -> (usize, Option<usize>) {
+            let (mut count, mut large) = (0, None);
             for k in 0..history.len() {
                 let (hist, out) = (&mut history[k], &mut out[k]);
                 let (i, j) = pairs[start + k];
@@ -881,131 +899,159 @@ impl World {
                     .pair
                     .evaluate(c.overlap_m, &n, &c.v_rel_m_s, &c.w_rel_rad_s, hist, h);
                 touching[k] = true;
+                count += 1;
+                if warn
+                    && large.is_none()
+                    && c.overlap_m > HERTZ_OVERLAP_WARNING_FRACTION * ri.min(rj)
+                {
+                    large = Some(start + k);
+                }
                 *out = PairForce {
-                    overlap_m: c.overlap_m,
                     force_on_j_n: f.force_on_2_n,
                     torque_on_j_n_m: (-n * rj).cross(&f.tangential_on_2_n)
                         + f.rolling_torque_on_2_n_m,
                     torque_on_i_n_m: (n * ri).cross(&(-f.tangential_on_2_n))
                         - f.rolling_torque_on_2_n_m,
+                    overlap_m: c.overlap_m,
                 };
             }
+            (count, large)
         };
         let history = &mut self.neighbors.history_m;
         let touching = &mut self.pair_touching;
         let out = &mut self.pair_forces;
-        if n_pairs >= 2 * PAIR_CHUNK {
+        // The chunks' counts added and the first large overlap over all of them: the same
+        // for any thread count.
+        let (count, large) = if n_pairs >= 2 * PAIR_CHUNK {
             history
                 .par_chunks_mut(PAIR_CHUNK)
                 .zip(touching.par_chunks_mut(PAIR_CHUNK))
                 .zip(out.par_chunks_mut(PAIR_CHUNK))
                 .enumerate()
-                .for_each(|(c, ((hi, to), ou))| work(c * PAIR_CHUNK, hi, to, ou));
+                .map(|(c, ((hi, to), ou))| work(c * PAIR_CHUNK, hi, to, ou))
+                .reduce(
+                    || (0, None),
+                    |(ca, la), (cb, lb)| (ca + cb, la.into_iter().chain(lb).min()),
+                )
         } else {
-            work(0, history, touching, out);
-        }
-        for k in 0..n_pairs {
-            // Only touching pairs' entries are read (and were written this step).
-            if !self.pair_touching[k] {
-                continue;
-            }
-            let c = self.pair_forces[k];
+            work(0, history, touching, out)
+        };
+        self.pairs_touching = count;
+        if let Some(k) = large {
             let (i, j) = self.neighbors.pairs[k];
             let (i, j) = (i as usize, j as usize);
-            let p = &mut self.particles;
-            p.force_n[j] += c.force_on_j_n;
-            p.force_n[i] -= c.force_on_j_n;
-            p.torque_n_m[j] += c.torque_on_j_n_m;
-            p.torque_n_m[i] += c.torque_on_i_n_m;
-            let r_min = p.radius_m[i].min(p.radius_m[j]);
-            if c.overlap_m > HERTZ_OVERLAP_WARNING_FRACTION * r_min && !self.overlap_warned {
-                let what = format!("particles {i} and {j}");
-                self.warn_overlap(&what, c.overlap_m, r_min);
-            }
+            let r_min = self.particles.radius_m[i].min(self.particles.radius_m[j]);
+            let overlap = self.pair_forces[k].overlap_m;
+            self.warn_overlap(&format!("particles {i} and {j}"), overlap, r_min);
         }
         rebuilt
     }
 
-    /// Hertz-Mindlin contacts with the two platens and their reaction forces, over the
-    /// particles that can reach a platen ([`Platens::refresh_candidates`], refreshed with
-    /// the neighbour list): each candidate's contacts in parallel (above [`PLATEN_CHUNK`]
-    /// candidates) into a buffer, then accumulated in particle order (the same bits for any
-    /// thread count, and as a loop over every particle).
-    fn platen_forces(&mut self, h: f64, neighbours_rebuilt: bool) {
-        if !self.platens.enabled {
-            self.platens.top_reaction_n = 0.0;
-            self.platens.bottom_reaction_n = 0.0;
-            return;
-        }
-        // Reach of the candidate lists beyond a platen: every particle stays within half
-        // the skin of the neighbour list's reference positions, so within a full skin of
-        // where it was at any refresh in between.
-        let skin = self.neighbors.skin_m;
-        self.platens.refresh_candidates(
-            &self.particles.position_m,
-            &self.particles.radius_m,
-            skin,
-            neighbours_rebuilt,
-        );
-        let planes = self.platens.planes();
-        let (p, mat, params) = (&self.particles, &self.materials, &self.params);
-        let pl = &self.platens;
-        let n_c = pl.candidates.len();
-        self.platen_contacts.resize(n_c, PlatenForce::default());
-        let work = |start: usize, out: &mut [PlatenForce]| {
-            for (k, out) in out.iter_mut().enumerate() {
-                let i = pl.candidates[start + k] as usize;
-                let pair = platen_contact_pair(p, mat, params, i);
-                // Each side a constant at its call (the matches on it fold away).
-                let (b, t) = (PlatenSide::Bottom, PlatenSide::Top);
-                let [ob, ot] = &mut out.sides;
-                platen_side_force(ob, p, &pair, &planes, b, i, pl.history_m(b), h);
-                platen_side_force(ot, p, &pair, &planes, t, i, pl.history_m(t), h);
-            }
-        };
-        let out = &mut self.platen_contacts;
-        if n_c >= 2 * PLATEN_CHUNK {
-            out.par_chunks_mut(PLATEN_CHUNK)
-                .enumerate()
-                .for_each(|(c, ou)| work(c * PLATEN_CHUNK, ou));
-        } else {
-            work(0, out);
-        }
-        // Reactions positive in compression: the particles' forces along each platen's
-        // normal, summed in candidate order.
-        let mut reaction = [0.0; 2];
-        // The first particle-platen overlap beyond the Hertz range (platen, particle,
-        // overlap, radius), warned about after the loop.
-        let mut large: Option<(&str, usize, f64, f64)> = None;
-        let limit = if self.overlap_warned {
-            f64::INFINITY
-        } else {
-            HERTZ_OVERLAP_WARNING_FRACTION
-        };
-        let p = &mut self.particles;
+    /// The pass over the particles that completes their forces and moves them (in parallel
+    /// above [`super::particles::PARTICLE_CHUNK`] particles, each on its own): adds the
+    /// touching pairs of [`Self::contact_forces`] in pair order (over the pair adjacency),
+    /// the Hertz-Mindlin contacts with the two platens of the particles that can reach one
+    /// ([`Platens::refresh_candidates`], refreshed with the neighbour list; their reaction
+    /// terms into a per-candidate buffer for [`Self::reactions`]) and global damping, then
+    /// makes the velocity Verlet passes `verlet` with the completed force and, if they
+    /// drift, the neighbour list's staleness test for the next step.
+    fn particle_pass(&mut self, h: f64, neighbours_rebuilt: bool, verlet: Option<VerletStep>) {
         let pl = &mut self.platens;
-        for (k, c) in self.platen_contacts.iter().enumerate() {
-            let i = pl.candidates[k] as usize;
-            let r = p.radius_m[i];
-            let (ob, ot) = (c.sides[0].overlap_m, c.sides[1].overlap_m);
-            if large.is_none() && ob.max(ot) > limit * r {
-                large = Some(if ob > ot {
-                    ("bottom", i, ob, r)
-                } else {
-                    ("top", i, ot, r)
-                });
-            }
-            let [rb, rt] = &mut reaction;
-            let (b, t) = (PlatenSide::Bottom, PlatenSide::Top);
-            add_platen_side(p, &mut pl.history_m_mut(b)[i], rb, &c.sides[0], b, i);
-            add_platen_side(p, &mut pl.history_m_mut(t)[i], rt, &c.sides[1], t, i);
+        if pl.enabled {
+            // Reach of the candidate lists beyond a platen: every particle stays within half
+            // the skin of the neighbour list's reference positions, so within a full skin of
+            // where it was at any refresh in between.
+            let skin = self.neighbors.skin_m;
+            let p = &self.particles;
+            pl.refresh_candidates(&p.position_m, &p.radius_m, skin, neighbours_rebuilt);
         }
-        let [bottom, top] = reaction;
+        let n = self.particles.len();
+        let pairs_touch = self.pairs_touching > 0;
+        if pairs_touch {
+            self.pair_adjacency.refresh(&mut self.neighbors, n);
+        }
+        let planes = pl.planes();
+        let candidates: &[u32] = if pl.enabled { &pl.candidates } else { &[] };
+        self.platen_sums
+            .resize(candidates.len(), PlatenSum::default());
+        let (motion, consts) = self.particles.motion_mut();
+        let chunk = PassChunk {
+            motion,
+            bottom_history_m: &mut pl.bottom_history_m,
+            top_history_m: &mut pl.top_history_m,
+            candidates,
+            platen_sums: &mut self.platen_sums,
+        };
+        let pass = ParticlePass {
+            consts,
+            mat: &self.materials,
+            params: &self.params,
+            planes,
+            h,
+            pairs: pairs_touch.then_some((
+                &self.pair_adjacency,
+                &self.pair_touching[..],
+                &self.pair_forces[..],
+            )),
+            moves: self.neighbors.moves(),
+            verlet,
+            h_verlet: verlet.map_or(0.0, |v| v.dt_s()),
+        };
+        let moved = for_each_chunk(chunk, &|c: PassChunk| pass.run(c));
+        self.neighbors_moved = verlet.filter(|v| v.drifts()).map(|_| moved);
+    }
+
+    /// The platen reactions (positive in compression) of the last force evaluation: the
+    /// platen contacts' forces along each platen's normal, summed in candidate order, then
+    /// the forces on the particles held by a platen, in increasing order; the Hertz range
+    /// warning for the first candidate beyond it.
+    fn reactions(&mut self) {
+        let mut reaction = [0.0; 2];
+        let pl = &self.platens;
+        if pl.enabled {
+            // The first particle-platen overlap beyond the Hertz range (platen, particle,
+            // overlap, radius), warned about after the loop.
+            let mut large: Option<(&str, usize, f64, f64)> = None;
+            let limit = if self.overlap_warned {
+                f64::INFINITY
+            } else {
+                HERTZ_OVERLAP_WARNING_FRACTION
+            };
+            for (c, &i) in self.platen_sums.iter().zip(&pl.candidates) {
+                let i = i as usize;
+                let [ob, ot] = c.overlap_m;
+                if large.is_none() && ob.max(ot) > limit * self.particles.radius_m[i] {
+                    let r = self.particles.radius_m[i];
+                    large = Some(if ob > ot {
+                        ("bottom", i, ob, r)
+                    } else {
+                        ("top", i, ot, r)
+                    });
+                }
+                let sides = reaction.iter_mut().zip(c.overlap_m).zip(c.reaction_n);
+                for ((total, overlap), term) in sides {
+                    if overlap > 0.0 {
+                        *total += term;
+                    }
+                }
+            }
+            if let Some((platen, i, overlap, r)) = large {
+                self.warn_overlap(&format!("particle {i} and the {platen} platen"), overlap, r);
+            }
+        }
+        let [mut bottom, mut top] = reaction;
+        // Reactions of particles held by the platens, in increasing order.
+        let p = &self.particles;
+        for &i in &p.held {
+            let i = i as usize;
+            match p.constraint[i] {
+                Constraint::TopPlaten => top += p.force_n[i].z,
+                Constraint::BottomPlaten => bottom -= p.force_n[i].z,
+                _ => {}
+            }
+        }
         self.platens.top_reaction_n = top;
         self.platens.bottom_reaction_n = bottom;
-        if let Some((platen, i, overlap, r)) = large {
-            self.warn_overlap(&format!("particle {i} and the {platen} platen"), overlap, r);
-        }
     }
 
     /// Raises the Hertz range warning, once per run.
@@ -1170,8 +1216,9 @@ impl World {
                     continue;
                 }
                 let mut history = self.platens.history_m(side)[i];
+                let (v, w) = (&p.velocity_m_s[i], &p.angular_velocity_rad_s[i]);
                 let (f, _) =
-                    platen_contact_load(p, &pair, &planes, side, i, overlap, &mut history, 0.0);
+                    platen_contact_load(&pair, &planes, side, r, v, w, overlap, &mut history, 0.0);
                 let mut point = p.position_m[i];
                 point.z = planes.surface_z_m(side);
                 out.push(ContactReport {
@@ -1400,147 +1447,272 @@ fn particle_contact(
 /// The Hertz-Mindlin constants of particle i against a platen (R* = r_i, m* = m_i: the
 /// platen is flat and kinematic).
 fn platen_contact_pair(
-    p: &Particles,
     mat: &ContactMaterials,
     params: &Params,
-    i: usize,
+    radius_m: f64,
+    mass_kg: f64,
 ) -> ContactPair {
     ContactPair {
         e_star_pa: mat.pl_e_star_pa,
         g_star_pa: mat.pl_g_star_pa,
-        r_star_m: p.radius_m[i],
-        m_star_kg: p.mass_kg[i],
+        r_star_m: radius_m,
+        m_star_kg: mass_kg,
         beta: mat.pl_beta,
         friction: params.platen_friction,
         rolling_friction: params.rolling_friction,
     }
 }
 
-/// What one touching particle pair adds to its two particles, computed in parallel and
-/// accumulated in pair order ([`World::contact_forces`]).
+/// What one touching particle pair adds to its two particles, computed in parallel
+/// ([`World::contact_forces`]) and added per particle in pair order
+/// ([`World::particle_pass`]).
 #[derive(Debug, Clone, Copy, Default)]
 struct PairForce {
-    /// Overlap (m), for the Hertz range warning.
-    overlap_m: f64,
     /// Force on j, the opposite on i (N).
     force_on_j_n: Vector3<f64>,
     /// Torque on j (N m).
     torque_on_j_n_m: Vector3<f64>,
     /// Torque on i (N m).
     torque_on_i_n_m: Vector3<f64>,
-}
-
-/// What the two platen contacts of a candidate particle add to it, computed in parallel and
-/// accumulated in candidate order ([`World::platen_forces`]); indexed by [`PlatenSide`].
-#[derive(Debug, Clone, Copy, Default)]
-struct PlatenForce {
-    sides: [PlatenSideForce; 2],
-}
-
-/// One platen contact of [`PlatenForce`].
-#[derive(Debug, Clone, Copy, Default)]
-struct PlatenSideForce {
-    /// Overlap with the platen (m), > 0 when touching.
+    /// Overlap (m), for the Hertz range warning.
     overlap_m: f64,
-    /// Force of the platen on the particle (N).
-    force_n: Vector3<f64>,
-    /// Torque of the platen on the particle (N m).
-    torque_n_m: Vector3<f64>,
-    /// The contact's tangential history after this step (m).
-    history_m: Vector3<f64>,
 }
 
-/// The Hertz-Mindlin contact of particle i (body 2) with the platen on `side` (body 1,
-/// flat and kinematic: R* = r_i, m* = m_i, SPEC.md section 3) at an overlap `overlap_m` > 0:
-/// the contact force on the particle and its torque about the particle centre (N m);
-/// `history` (m) is advanced over `h` (s). One evaluation for the force loop and the
-/// reports.
+/// What the two platen contacts of a candidate particle add to the platen reactions
+/// ([`World::reactions`]), indexed by [`PlatenSide`].
+#[derive(Debug, Clone, Copy, Default)]
+struct PlatenSum {
+    /// Overlap with each platen (m), > 0 when touching.
+    overlap_m: [f64; 2],
+    /// The contact force along the platen's normal (N), positive in compression; set where
+    /// touching.
+    reaction_n: [f64; 2],
+}
+
+/// The Hertz-Mindlin contact of a particle (body 2) of radius `radius_m`, velocity `v` and
+/// angular velocity `w` with the platen on `side` (body 1, flat and kinematic: R* = r_i,
+/// m* = m_i, SPEC.md section 3) at an overlap `overlap_m` > 0: the contact force on the
+/// particle and its torque about the particle centre (N m); `history` (m) is advanced over
+/// `h` (s). One evaluation for the force loop and the reports.
 #[allow(clippy::too_many_arguments)]
 #[inline(always)]
 fn platen_contact_load(
-    p: &Particles,
     pair: &ContactPair,
     planes: &PlatenPlanes,
     side: PlatenSide,
-    i: usize,
+    radius_m: f64,
+    v: &Vector3<f64>,
+    w: &Vector3<f64>,
     overlap_m: f64,
     history: &mut Vector3<f64>,
     h: f64,
 ) -> (ContactForce, Vector3<f64>) {
     let n = side.normal();
-    let r = p.radius_m[i];
+    let r = radius_m;
     // Velocity of the particle's contact point relative to the platen's.
-    let v_rel = p.velocity_m_s[i] + p.angular_velocity_rad_s[i].cross(&(-n * r))
-        - planes.velocity_m_s(side);
-    let f = pair.evaluate(
-        overlap_m,
-        &n,
-        &v_rel,
-        &p.angular_velocity_rad_s[i],
-        history,
-        h,
-    );
+    let v_rel = v + w.cross(&(-n * r)) - planes.velocity_m_s(side);
+    let f = pair.evaluate(overlap_m, &n, &v_rel, w, history, h);
     let torque = (-n * r).cross(&f.tangential_on_2_n) + f.rolling_torque_on_2_n_m;
     (f, torque)
 }
 
-/// Sets `o` to the contact of candidate particle i with the platen on `side`
-/// ([`platen_contact_load`] where they overlap), starting from its tangential history
-/// `history_m[i]` (m).
-#[allow(clippy::too_many_arguments)]
-#[inline(always)]
-fn platen_side_force(
-    o: &mut PlatenSideForce,
-    p: &Particles,
-    pair: &ContactPair,
-    planes: &PlatenPlanes,
-    side: PlatenSide,
-    i: usize,
-    history_m: &[Vector3<f64>],
-    h: f64,
-) {
-    *o = PlatenSideForce {
-        overlap_m: planes.overlap_m(side, p.position_m[i].z, p.radius_m[i]),
-        ..PlatenSideForce::default()
-    };
-    if o.overlap_m > 0.0 {
-        o.history_m = history_m[i];
-        let (f, torque) =
-            platen_contact_load(p, pair, planes, side, i, o.overlap_m, &mut o.history_m, h);
-        o.force_n = f.force_on_2_n;
-        o.torque_n_m = torque;
+/// The arrays [`World::particle_pass`] writes for the particles `start..start + len` of
+/// its [`MotionChunk`], and the platen candidates among them.
+struct PassChunk<'a> {
+    motion: MotionChunk<'a>,
+    /// Tangential histories with the bottom platen (m).
+    bottom_history_m: &'a mut [Vector3<f64>],
+    /// Tangential histories with the top platen (m).
+    top_history_m: &'a mut [Vector3<f64>],
+    /// The platen candidates among the particles, ascending.
+    candidates: &'a [u32],
+    /// Their reaction terms.
+    platen_sums: &'a mut [PlatenSum],
+}
+
+impl Split for PassChunk<'_> {
+    fn len(&self) -> usize {
+        self.motion.len()
+    }
+
+    fn split_at(self, mid: usize) -> (Self, Self) {
+        let end = self.motion.start + mid;
+        let c = self.candidates.partition_point(|&i| (i as usize) < end);
+        let (m0, m1) = self.motion.split_at(mid);
+        let (b0, b1) = self.bottom_history_m.split_at_mut(mid);
+        let (t0, t1) = self.top_history_m.split_at_mut(mid);
+        let (c0, c1) = self.candidates.split_at(c);
+        let (s0, s1) = self.platen_sums.split_at_mut(c);
+        (
+            PassChunk {
+                motion: m0,
+                bottom_history_m: b0,
+                top_history_m: t0,
+                candidates: c0,
+                platen_sums: s0,
+            },
+            PassChunk {
+                motion: m1,
+                bottom_history_m: b1,
+                top_history_m: t1,
+                candidates: c1,
+                platen_sums: s1,
+            },
+        )
     }
 }
 
-/// Adds the platen contact `s` on `side` to particle i and its platen's `reaction` (N,
-/// positive in compression: the force along the platen's normal), and keeps its tangential
-/// `history` (reset when the contact has ended, written only if non-zero).
-#[inline(always)]
-fn add_platen_side(
-    p: &mut Particles,
-    history: &mut Vector3<f64>,
-    reaction: &mut f64,
-    s: &PlatenSideForce,
-    side: PlatenSide,
-    i: usize,
-) {
-    if s.overlap_m > 0.0 {
-        p.force_n[i] += s.force_n;
-        p.torque_n_m[i] += s.torque_n_m;
-        *reaction += side.normal().z * s.force_n.z;
-        *history = s.history_m;
-    } else if *history != Vector3::zeros() {
-        *history = Vector3::zeros();
+/// What [`World::particle_pass`] reads, shared by its chunks.
+struct ParticlePass<'a> {
+    consts: ParticleConstants<'a>,
+    mat: &'a ContactMaterials,
+    params: &'a Params,
+    planes: PlatenPlanes,
+    /// Step over which the tangential histories advance (s).
+    h: f64,
+    /// The pair adjacency, touching flags and pair forces; `None` when no pair touches.
+    pairs: Option<(&'a PairAdjacency, &'a [bool], &'a [PairForce])>,
+    moves: Moves<'a>,
+    verlet: Option<VerletStep>,
+    /// The Verlet step (s) of `verlet`.
+    h_verlet: f64,
+}
+
+/// [`ParticlePass::run_with`] completes the forces only.
+const NO_VERLET: u8 = 0;
+/// [`ParticlePass::run_with`] closes the step with the half kick.
+const KICK: u8 = 1;
+/// [`ParticlePass::run_with`] makes the full kick and the next drift.
+const KICK_DRIFT: u8 = 2;
+
+impl ParticlePass<'_> {
+    /// The pass over the particles of `c`; returns whether the drift moved one of them by
+    /// more than half the neighbour skin. Dispatches to [`Self::run_with`] compiled for the
+    /// case at hand (the per-particle tests of what the pass does fold away).
+    fn run(&self, c: PassChunk) -> bool {
+        let pairs = self.pairs.is_some();
+        let damped = self.params.global_damping_per_s > 0.0;
+        match (self.verlet.map(|v| v.drifts()), pairs, damped) {
+            (None, p, d) => self.dispatch::<NO_VERLET>(c, p, d),
+            (Some(false), p, d) => self.dispatch::<KICK>(c, p, d),
+            (Some(true), p, d) => self.dispatch::<KICK_DRIFT>(c, p, d),
+        }
+    }
+
+    /// [`Self::run`] for the Verlet mode `MODE`.
+    #[inline(always)]
+    fn dispatch<const MODE: u8>(&self, c: PassChunk, pairs: bool, damped: bool) -> bool {
+        match (pairs, damped) {
+            (false, false) => self.run_with::<MODE, false, false>(c),
+            (false, true) => self.run_with::<MODE, false, true>(c),
+            (true, false) => self.run_with::<MODE, true, false>(c),
+            (true, true) => self.run_with::<MODE, true, true>(c),
+        }
+    }
+
+    /// The pass with the Verlet mode `MODE` ([`NO_VERLET`], [`KICK`], [`KICK_DRIFT`]), with
+    /// or without touching pairs (`PAIRS`) and global damping (`DAMPED`).
+    #[inline(always)]
+    fn run_with<const MODE: u8, const PAIRS: bool, const DAMPED: bool>(
+        &self,
+        c: PassChunk,
+    ) -> bool {
+        let damping = self.params.global_damping_per_s;
+        let verlet =
+            (MODE != NO_VERLET).then(|| VerletStep::new(self.h_verlet, true, MODE == KICK_DRIFT));
+        let consts = &self.consts;
+        let (b, t) = (PlatenSide::Bottom, PlatenSide::Top);
+        let PassChunk {
+            mut motion,
+            bottom_history_m,
+            top_history_m,
+            candidates,
+            platen_sums,
+        } = c;
+        let start = motion.start;
+        let mut moved = false;
+        let mut next = 0;
+        for (k, mut m) in motion.iter_mut().enumerate() {
+            let i = start + k;
+            let (mut force, mut torque) = (*m.force_n, *m.torque_n_m);
+            // Whether anything was added (else the accumulators keep their values as are).
+            let mut added = false;
+            if let (true, Some((adjacency, touching, pair_forces))) = (PAIRS, self.pairs) {
+                for &e in adjacency.of(i) {
+                    let pk = (e >> 1) as usize;
+                    if !touching[pk] {
+                        continue;
+                    }
+                    let f = &pair_forces[pk];
+                    if e & 1 == 1 {
+                        force += f.force_on_j_n;
+                        torque += f.torque_on_j_n_m;
+                    } else {
+                        force -= f.force_on_j_n;
+                        torque += f.torque_on_i_n_m;
+                    }
+                    added = true;
+                }
+            }
+            if candidates.get(next).is_some_and(|&c| c as usize == i) {
+                let (r, mass) = (consts.radius_m[i], consts.mass_kg[i]);
+                let pair = platen_contact_pair(self.mat, self.params, r, mass);
+                let (v, w) = (&*m.velocity_m_s, &*m.angular_velocity_rad_s);
+                let z = m.position_m.z;
+                let sum = &mut platen_sums[next];
+                // Each side a constant at its call (the matches on it fold away).
+                for (side, history) in [(b, &mut bottom_history_m[k]), (t, &mut top_history_m[k])] {
+                    let overlap = self.planes.overlap_m(side, z, r);
+                    sum.overlap_m[side as usize] = overlap;
+                    if overlap > 0.0 {
+                        let (f, tq) = platen_contact_load(
+                            &pair,
+                            &self.planes,
+                            side,
+                            r,
+                            v,
+                            w,
+                            overlap,
+                            history,
+                            self.h,
+                        );
+                        force += f.force_on_2_n;
+                        torque += tq;
+                        added = true;
+                        sum.reaction_n[side as usize] = side.normal().z * f.force_on_2_n.z;
+                    } else if *history != Vector3::zeros() {
+                        // The history is reset when a contact ends (written only if non-zero).
+                        *history = Vector3::zeros();
+                    }
+                }
+                next += 1;
+            }
+            if DAMPED && consts.constraint[i] == Constraint::Free {
+                // Only free particles: held ones move with the platens, and their reaction
+                // must not include an artificial drag.
+                let (v, w) = (&*m.velocity_m_s, &*m.angular_velocity_rad_s);
+                force -= v * (damping * consts.mass_kg[i]);
+                torque -= w * (damping * consts.inertia_kg_m2[i]);
+                added = true;
+            }
+            if added {
+                *m.force_n = force;
+                *m.torque_n_m = torque;
+            }
+            if let Some(step) = &verlet {
+                step.apply(&mut m, &force, &torque);
+                if MODE == KICK_DRIFT {
+                    moved |= self.moves.moved(i, m.position_m);
+                }
+            }
+        }
+        moved
     }
 }
 
 /// Neighbour pairs per parallel work item of the contact loop; below twice this it runs on
 /// one thread.
 const PAIR_CHUNK: usize = 4096;
-
-/// Platen candidates per parallel work item; below twice this the platen loop runs on one
-/// thread.
-const PLATEN_CHUNK: usize = 256;
 
 #[cfg(test)]
 mod tests {
