@@ -21,6 +21,11 @@ pub struct NeighborList {
     pub pairs: Vec<(u32, u32)>,
     /// Accumulated tangential displacement per pair (m); zero when not in contact.
     pub history_m: Vec<Vector3<f64>>,
+    /// Per pair, the square of the distance ((r_i + r_j)(1 + 1e-12))^2 (m^2) beyond which
+    /// the contact loop rejects it without a square root, for the radii of the build
+    /// ([`Self::ensure_touch_reach2_m2`]); derived, not state.
+    #[serde(skip)]
+    pub(crate) touch_reach2_m2: Vec<f64>,
     /// Skin distance (m).
     pub skin_m: f64,
     /// Positions at the last rebuild (m).
@@ -33,6 +38,18 @@ pub struct NeighborList {
     /// world's pair adjacency) know whether it is still the table of these pairs. Not state.
     #[serde(skip)]
     id: u64,
+}
+
+/// ((r_i + r_j)(1 + 1e-12))^2 (m^2) for each pair (i, j), see
+/// [`NeighborList::ensure_touch_reach2_m2`].
+fn touch_reach2_m2(pairs: &[(u32, u32)], radii: &[f64]) -> Vec<f64> {
+    pairs
+        .iter()
+        .map(|&(i, j)| {
+            let reach = (radii[i as usize] + radii[j as usize]) * (1.0 + 1e-12);
+            reach * reach
+        })
+        .collect()
 }
 
 /// The last id given to a build of a pair list ([`NeighborList::id`]).
@@ -101,10 +118,22 @@ impl NeighborList {
         Self {
             pairs: Vec::new(),
             history_m: Vec::new(),
+            touch_reach2_m2: Vec::new(),
             skin_m,
             reference_m: Vec::new(),
             rebuilds: 0,
             id: 0,
+        }
+    }
+
+    /// The per-pair squares ((r_i + r_j)(1 + 1e-12))^2 (m^2) of the contact loop's
+    /// squared-distance rejection, computed from `radii` (m) if the list has none for its
+    /// pairs (a deserialised list); `pairs[k]` is farther apart than (r_i + r_j)(1 + 1e-12)
+    /// when its squared distance exceeds entry k (the margin leaves every pair within
+    /// round-off of touching to the exact test).
+    pub fn ensure_touch_reach2_m2(&mut self, radii: &[f64]) {
+        if self.touch_reach2_m2.len() != self.pairs.len() {
+            self.touch_reach2_m2 = touch_reach2_m2(&self.pairs, radii);
         }
     }
 
@@ -265,6 +294,7 @@ impl NeighborList {
                 history[new_idx] = self.history_m[k];
             }
         }
+        self.touch_reach2_m2 = touch_reach2_m2(&pairs, radii);
         self.pairs = pairs;
         self.history_m = history;
         self.reference_m = positions.to_vec();

@@ -863,7 +863,10 @@ impl World {
         let n_pairs = self.neighbors.pairs.len();
         self.pair_forces.resize(n_pairs, PairForce::default());
         self.pair_touching.resize(n_pairs, false);
+        self.neighbors
+            .ensure_touch_reach2_m2(&self.particles.radius_m);
         let (p, mat, params) = (&self.particles, &self.materials, &self.params);
+        let reach2 = &self.neighbors.touch_reach2_m2;
         let pairs = &self.neighbors.pairs;
         let warn = !self.overlap_warned;
         // A chunk's touching pairs and the first of them (pair index) beyond the Hertz range.
@@ -877,10 +880,10 @@ impl World {
                 let (hist, out) = (&mut history[k], &mut out[k]);
                 let (i, j) = pairs[start + k];
                 let (i, j) = (i as usize, j as usize);
-                // The squared-distance rejection of `particle_contact`, inlined here for
-                // the common case of a neighbour that does not touch.
-                let reach = (p.radius_m[i] + p.radius_m[j]) * (1.0 + 1e-12);
-                let apart = (p.position_m[j] - p.position_m[i]).norm_squared() > reach * reach;
+                // The squared-distance rejection of `particle_contact` (the same square, kept
+                // per pair), inlined here for the common case of a neighbour that does not
+                // touch.
+                let apart = (p.position_m[j] - p.position_m[i]).norm_squared() > reach2[start + k];
                 let contact = if apart {
                     None
                 } else {
