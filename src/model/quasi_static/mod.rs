@@ -192,6 +192,9 @@ use super::{ModelError, World};
 use linearize::left_jacobian;
 use sparse::BlockLu;
 
+// `World::equilibrate_is_sequential` relies on this.
+const _: () = assert!(block_lu::MAX_BLOCKS < super::neighbor::PARALLEL_PARTICLES);
+
 /// Relative residual tolerance: ||r|| <= TOL_RESIDUAL * force scale.
 pub const TOL_RESIDUAL: f64 = 1e-8;
 /// Energy tolerance: |du . r| <= TOL_ENERGY * force scale * particle radius.
@@ -294,6 +297,15 @@ pub struct Cache {
     secant: secant::Secant,
     /// Newton's work buffers.
     work: Work,
+    /// The degrees-of-freedom layout of the last call, reused while the constraints, the
+    /// radii of the free particles and the intact flags are the same ([`Layout::fits`]).
+    layout: Option<Layout>,
+    /// The evaluation buffers of [`World::solve_to`], the call's start state and the
+    /// committed state of each sub-increment, kept for their allocations only (every
+    /// use overwrites them in full).
+    eval: Eval,
+    start: Option<Snapshot>,
+    committed: Option<Committed>,
 }
 
 impl Cache {
@@ -435,9 +447,25 @@ struct Layout {
     /// evaluation starts its components from these and joins only the contacts.
     bond_root: Vec<u32>,
     bond_size: Vec<u32>,
+    /// What the layout was built from: every particle's constraint and every bond's intact
+    /// flag (the free particles' radii are `radius_m`).
+    constraint: Vec<Constraint>,
+    intact: Vec<bool>,
 }
 
 impl Layout {
+    /// Whether this layout is the one [`World::layout`] would build for `w` now.
+    fn fits(&self, w: &World) -> bool {
+        let p = &w.particles;
+        self.constraint == p.constraint
+            && self.intact == w.bonds.intact
+            && self
+                .free
+                .iter()
+                .zip(&self.radius_m)
+                .all(|(&i, &r)| p.radius_m[i] == r)
+    }
+
     fn dof(&self, p: usize) -> Option<usize> {
         let k = self.index[p];
         (k != u32::MAX).then_some(k as usize)
@@ -481,18 +509,42 @@ impl World {
         result
     }
 
+    /// Whether [`Self::equilibrate`] runs no parallel (rayon) code on this world, so that a
+    /// host's thread may call it directly: up to `block_lu::MAX_BLOCKS` particles the
+    /// neighbour list is rebuilt serially (below `neighbor::PARALLEL_PARTICLES`), the bond
+    /// kernel's `trial_loads` is serial, the factorisation is the block LU's or faer's
+    /// sequential one (`Par::Seq`), and the rest is serial code.
+    pub fn equilibrate_is_sequential(&self) -> bool {
+        self.particles.len() <= block_lu::MAX_BLOCKS
+    }
+
     fn equilibrate_with(
         &mut self,
         cache: &mut Cache,
         displacement_m: f64,
         duration_s: f64,
     ) -> Result<QuasiStaticOutcome, ModelError> {
-        let layout = self.layout();
+        let layout = self.layout_reusing(cache.layout.take());
+        let start = self.snapshot_reusing(cache.start.take());
+        let result = self.equilibrate_from(cache, &layout, &start, displacement_m, duration_s);
+        cache.layout = Some(layout);
+        cache.start = Some(start);
+        result
+    }
+
+    /// [`Self::equilibrate_with`] from the call's start state `start` with its `layout`.
+    fn equilibrate_from(
+        &mut self,
+        cache: &mut Cache,
+        layout: &Layout,
+        start: &Snapshot,
+        displacement_m: f64,
+        duration_s: f64,
+    ) -> Result<QuasiStaticOutcome, ModelError> {
         let mut report = QuasiStaticReport::default();
         let u0 = self.platens.displacement_m;
         let t0 = self.time_s;
-        let start = self.snapshot();
-        let failing = self.solve_to(cache, &layout, u0, displacement_m, duration_s, &mut report)?;
+        let failing = self.solve_to(cache, layout, u0, displacement_m, duration_s, &mut report)?;
         if !failing {
             self.time_s = t0 + duration_s;
             return Ok(QuasiStaticOutcome::Converged(report));
@@ -502,12 +554,12 @@ impl World {
         let mut at_hi = true;
         while hi - lo > ONSET_FRACTION_TOLERANCE {
             let mid = 0.5 * (lo + hi);
-            self.restore(&start);
+            self.restore(start);
             // The solves of the bisection all start from the call's state: the last one,
             // scaled, is the predictor (not a path of several increments).
             cache.increments.truncate(1);
             let u = u0 + mid * (displacement_m - u0);
-            if self.solve_to(cache, &layout, u0, u, mid * duration_s, &mut report)? {
+            if self.solve_to(cache, layout, u0, u, mid * duration_s, &mut report)? {
                 hi = mid;
                 at_hi = true;
             } else {
@@ -516,9 +568,9 @@ impl World {
             }
         }
         if !at_hi {
-            self.restore(&start);
+            self.restore(start);
             let u = u0 + hi * (displacement_m - u0);
-            self.solve_to(cache, &layout, u0, u, hi * duration_s, &mut report)?;
+            self.solve_to(cache, layout, u0, u, hi * duration_s, &mut report)?;
         }
         self.time_s = t0 + hi * duration_s;
         Ok(QuasiStaticOutcome::BondFailureOnset {
@@ -594,6 +646,16 @@ impl World {
             index,
             bond_root,
             bond_size: groups.size,
+            constraint: p.constraint.clone(),
+            intact: b.intact.clone(),
+        }
+    }
+
+    /// [`Self::layout`], reusing `kept` when it still fits.
+    fn layout_reusing(&self, kept: Option<Layout>) -> Layout {
+        match kept {
+            Some(l) if l.fits(self) => l,
+            _ => self.layout(),
         }
     }
 
@@ -604,6 +666,32 @@ impl World {
             u_m: self.platens.displacement_m,
             neighbors: self.neighbors.clone(),
         }
+    }
+
+    /// [`Self::committed`] into the buffers of `kept` (the same values).
+    fn committed_reusing(&self, kept: Option<Committed>) -> Committed {
+        let Some(mut c) = kept else {
+            return self.committed();
+        };
+        copy_into(&mut c.x, &self.particles.position_m);
+        copy_into(&mut c.q, &self.particles.orientation);
+        c.u_m = self.platens.displacement_m;
+        c.neighbors.clone_from(&self.neighbors);
+        c
+    }
+
+    /// [`Self::snapshot`] into the buffers of `kept` (the same values).
+    fn snapshot_reusing(&self, kept: Option<Snapshot>) -> Snapshot {
+        let Some(mut s) = kept else {
+            return self.snapshot();
+        };
+        s.committed = self.committed_reusing(Some(s.committed));
+        copy_into(&mut s.bottom_history, &self.platens.bottom_history_m);
+        copy_into(&mut s.top_history, &self.platens.top_history_m);
+        copy_into(&mut s.forces, &self.particles.force_n);
+        copy_into(&mut s.torques, &self.particles.torque_n_m);
+        s.reactions = (self.platens.top_reaction_n, self.platens.bottom_reaction_n);
+        s
     }
 
     /// The whole mutable state a failed attempt or a bisection restores.
@@ -651,11 +739,34 @@ impl World {
         duration_s: f64,
         report: &mut QuasiStaticReport,
     ) -> Result<bool, ModelError> {
+        let mut eval = std::mem::take(&mut cache.eval);
+        let mut kept = cache.committed.take();
+        let result = self.solve_to_with(
+            cache, layout, u_from, u_to, duration_s, report, &mut eval, &mut kept,
+        );
+        cache.eval = eval;
+        cache.committed = kept;
+        result
+    }
+
+    /// [`Self::solve_to`] with the evaluation buffers `eval` and the committed-state
+    /// buffers `kept` (both kept in the cache across calls).
+    #[allow(clippy::too_many_arguments)]
+    fn solve_to_with(
+        &mut self,
+        cache: &mut Cache,
+        layout: &Layout,
+        u_from: f64,
+        u_to: f64,
+        duration_s: f64,
+        report: &mut QuasiStaticReport,
+        eval: &mut Eval,
+        kept: &mut Option<Committed>,
+    ) -> Result<bool, ModelError> {
         let total = u_to - u_from;
         let mut done = 0.0f64; // fraction of the increment reached
         let mut step = 1.0f64; // fraction of the increment tried next
         let mut cuts = 0u32;
-        let mut eval = Eval::default();
         loop {
             let target = (done + step).min(1.0);
             let u_target = if target >= 1.0 {
@@ -669,11 +780,13 @@ impl World {
             } else {
                 1.0
             };
-            let c = self.committed();
-            match self.newton(cache, layout, &c, u_target, h_s, &mut eval, report) {
+            let c = self.committed_reusing(kept.take());
+            let attempt = self.newton(cache, layout, &c, u_target, h_s, eval, report);
+            let c = kept.insert(c);
+            match attempt {
                 Attempt::Converged => {
-                    self.strip_free_rotations(cache, layout, &mut eval, u_target - c.u_m);
-                    self.commit(layout, &eval, u_target);
+                    self.strip_free_rotations(cache, layout, eval, u_target - c.u_m);
+                    self.commit(layout, eval, u_target);
                     report.sub_increments += 1;
                     report.residual_n = eval.norm_n;
                     done = target;
@@ -918,11 +1031,22 @@ impl World {
             w.evaluate(layout, c, du, h_s, e, lu);
             evals.set(evals.get() + 1);
         };
-        eval_at(self, du, e, None);
-        // Pinned particles keep their committed state.
-        for (k, &pinned) in e.pinned.iter().enumerate() {
-            if pinned {
-                du[6 * k..6 * k + 6].fill(0.0);
+        // Pinned particles keep their committed state. A predictor that moved one (it was not
+        // pinned in the increments it extrapolates) is corrected and evaluated again, until
+        // none is moved: the world must hold the iterate `du` also when Newton converges at
+        // the predictor (the rounds end: a corrected particle stays corrected).
+        loop {
+            eval_at(self, du, e, None);
+            let mut moved_pinned = false;
+            for (k, &pinned) in e.pinned.iter().enumerate() {
+                let d = &mut du[6 * k..6 * k + 6];
+                if pinned {
+                    moved_pinned |= d.iter().any(|&v| v != 0.0);
+                    d.fill(0.0);
+                }
+            }
+            if !moved_pinned {
+                break;
             }
         }
         // (Each is written in full before it is read.)
@@ -1206,11 +1330,12 @@ impl World {
         }
         // Particle-particle contacts: the model's law through `particle_contact`.
         let nb = &self.neighbors;
-        e.pp_history.clear();
+        // (Every entry is written below: the history of a pair not in contact is zero.)
         e.pp_history.resize(nb.pairs.len(), Vector3::zeros());
         for k in 0..nb.pairs.len() {
             let (i, j) = (nb.pairs[k].0 as usize, nb.pairs[k].1 as usize);
             let Some(pc) = self.particle_contact(i, j) else {
+                e.pp_history[k] = Vector3::zeros();
                 continue;
             };
             groups.join(i, j);
@@ -1344,7 +1469,7 @@ impl World {
         e.scale_n = scale;
         // Residual over the free particles; the pinned one of every floating component
         // excluded.
-        e.r.clear();
+        // (Every entry is written below: zero on the pinned particles.)
         e.r.resize(6 * n_free, 0.0);
         e.pinned.clear();
         groups.find_pinned();
@@ -1353,6 +1478,7 @@ impl World {
             let pinned = groups.pinned[i];
             e.pinned.push(pinned);
             if pinned {
+                e.r[6 * k..6 * k + 6].fill(0.0);
                 continue;
             }
             let inv_r = 1.0 / layout.radius_m[k];
@@ -1511,6 +1637,12 @@ impl Components {
     }
 }
 
+/// `dst` becomes a copy of `src`, in its own allocation when that is large enough.
+fn copy_into<T: Copy>(dst: &mut Vec<T>, src: &[T]) {
+    dst.clear();
+    dst.extend_from_slice(src);
+}
+
 fn zero_pinned(pinned: &[bool], v: &mut [f64]) {
     for (k, &p) in pinned.iter().enumerate() {
         if p {
@@ -1604,4 +1736,59 @@ struct Snapshot {
     forces: Vec<Vector3<f64>>,
     torques: Vec<Vector3<f64>>,
     reactions: (f64, f64),
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::Params;
+    use crate::structure::Structure;
+
+    /// A pinned particle (free, held by nothing: the singular-case rule) keeps its
+    /// committed state, and a particle held by the top platen sits at its commanded place
+    /// (initial position - u e_z), also when Newton converges at the predictor, here with
+    /// nothing loaded at all (the residual is zero at iteration 0). The predictor is given
+    /// a history in which the pinned particle moved (as one does that had been anchored
+    /// and lost its last contact), so it predicts a move: keeping the predicted state for
+    /// that particle fails this test, as does a held particle left at its committed place.
+    #[test]
+    fn pinned_and_held_particles_end_at_their_places_when_the_predictor_converges() {
+        let r = 2.0e-3; // SPEC particle radius (m)
+        let params = Params::default();
+        // Particle 0 (free) far beside particle 1, which defines the top platen's first
+        // touch and is held by it; no bonds, no contact.
+        let centres = vec![Vector3::zeros(), Vector3::new(20e-3, 0.0, 5e-3)];
+        let s = Structure {
+            name: "a loose particle and a held one".into(),
+            centres_m: centres,
+            radii_m: vec![r; 2],
+            bonds: Some(Vec::new()),
+            default_contact_radius_m: 2.15e-3,
+        };
+        let mut w = World::new(&params, &s).unwrap();
+        w.take_warnings();
+        w.particles_mut().constraint[1] = Constraint::TopPlaten;
+        let start = w.particles().position_m.clone();
+        for k in 1..=2 {
+            let o = w.equilibrate(1e-6 * k as f64, 1e-3).unwrap();
+            assert!(matches!(o, QuasiStaticOutcome::Converged(_)));
+        }
+        // The history the predictor extrapolates: particle 0 moved by 1 um along x and
+        // turned by 1 mrad about z in each of the last increments.
+        assert!(!w.quasi_static.increments.is_empty());
+        for (d, _) in w.quasi_static.increments.iter_mut() {
+            d.copy_from_slice(&[1e-6, 0.0, 0.0, 0.0, 0.0, 1e-3]);
+        }
+        let u = 3e-6;
+        let report = match w.equilibrate(u, 1e-3).unwrap() {
+            QuasiStaticOutcome::Converged(r) => r,
+            o => panic!("{o:?}"),
+        };
+        // Converged at the predictor: no Newton iteration.
+        assert_eq!(report.newton_iterations, 0);
+        let p = w.particles();
+        assert_eq!(p.position_m[0], start[0]);
+        assert_eq!(p.orientation[0], UnitQuaternion::identity());
+        assert_eq!(p.position_m[1], p.initial_position_m[1] - Vector3::z() * u);
+    }
 }
