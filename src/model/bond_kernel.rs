@@ -222,16 +222,20 @@ impl BondKernel {
 
     /// Rebuilds the cache if it does not belong to `bonds` and `n_particles` particles.
     fn ensure(&mut self, bonds: &Bonds, n_particles: usize) {
-        let n = bonds.len();
-        if self.n_bonds == n
-            && self.n_particles == n_particles
-            && self.blocks.len() == n.div_ceil(BLOCK)
-        {
+        if self.fits(bonds, n_particles) {
             return;
         }
         let forced = self.forced;
         *self = Self::build(bonds, n_particles);
         self.forced = forced;
+    }
+
+    /// Whether the cache belongs to `bonds` and `n_particles` particles.
+    fn fits(&self, bonds: &Bonds, n_particles: usize) -> bool {
+        let n = bonds.len();
+        self.n_bonds == n
+            && self.n_particles == n_particles
+            && self.blocks.len() == n.div_ceil(BLOCK)
     }
 
     fn build(b: &Bonds, n_particles: usize) -> Self {
@@ -557,6 +561,41 @@ impl BondKernel {
         let all = Blocks::Range(0, self.blocks.len());
         run_path(self.path(), &self.blocks, all, &state, &mut sink);
     }
+
+    /// Calls `f(k, loads)` with the local end loads of every intact bond k at the given
+    /// particle state, in bond order (the reports; the same bits as the scalar
+    /// [`bond::BeamCoefficients::local_loads`] of [`bond::deformation`], module docs).
+    /// Returns `false`, calling nothing, when the cache does not belong to `bonds` and this
+    /// particle count (before the first step of a new or deserialised world): the caller
+    /// then uses the scalar law.
+    pub(crate) fn each_local_loads(
+        &self,
+        bonds: &Bonds,
+        position_m: &[Vector3<f64>],
+        orientation: &[UnitQuaternion<f64>],
+        f: impl FnMut(usize, bond::LocalLoads),
+    ) -> bool {
+        if !self.fits(bonds, position_m.len()) {
+            return false;
+        }
+        if bonds.is_empty() {
+            return true;
+        }
+        let state = State {
+            n_bonds: self.n_bonds,
+            position_m,
+            orientation,
+            attach_j: &self.attach_j,
+            failure: &self.failure,
+        };
+        let mut sink = Loads {
+            intact: &bonds.intact,
+            f,
+        };
+        let all = Blocks::Range(0, self.blocks.len());
+        run_path(self.path(), &self.blocks, all, &state, &mut sink);
+        true
+    }
 }
 
 /// Particles per segment of the ownership partition (the parallel path without a buffer).
@@ -669,6 +708,11 @@ trait Sink {
     fn put(&mut self, k: usize, i: usize, j: usize, a: [f64; 9]);
     /// Bond `k` is past its strength (only called when not [`Sink::BREAKS`]).
     fn failing(&mut self, _k: usize) {}
+    /// Whether the sink takes each intact bond's local loads through [`Sink::put_loads`]
+    /// instead (no failure test, no global loads).
+    const LOADS: bool = false;
+    /// Bond `k` carries the local end loads `l` (only called when [`Sink::LOADS`]).
+    fn put_loads(&mut self, _k: usize, _l: bond::LocalLoads) {}
 }
 
 /// Serial: straight into the particles' accumulators.
@@ -746,6 +790,28 @@ impl Sink for Trial<'_> {
     #[inline(always)]
     fn failing(&mut self, k: usize) {
         self.failing[k] = true;
+    }
+}
+
+/// The reports' sink: every intact bond's local loads to a function, in bond order.
+struct Loads<'a, F> {
+    intact: &'a [bool],
+    f: F,
+}
+
+impl<F: FnMut(usize, bond::LocalLoads)> Sink for Loads<'_, F> {
+    const LOADS: bool = true;
+    #[inline(always)]
+    fn intact(&self, k: usize) -> bool {
+        self.intact[k]
+    }
+    #[inline(always)]
+    fn fail(&mut self, _k: usize) {}
+    #[inline(always)]
+    fn put(&mut self, _k: usize, _i: usize, _j: usize, _a: [f64; 9]) {}
+    #[inline(always)]
+    fn put_loads(&mut self, k: usize, l: bond::LocalLoads) {
+        (self.f)(k, l);
     }
 }
 
@@ -880,6 +946,35 @@ fn run_block<const N: usize, S: Sink>(bi: usize, blk: &BondBlock, state: &State,
         if !F64x::<N>::any(active) {
             continue;
         }
+        if S::LOADS {
+            let (_, l) = lane_loads::<N>(blk, attach_j, off, state, active);
+            // Through memory, lane-major, as the loads below.
+            let mut out = [
+                l.axial_n.0,
+                l.shear_n[0].0,
+                l.shear_n[1].0,
+                l.torsion_n_m.0,
+                l.bending_i_n_m[0].0,
+                l.bending_i_n_m[1].0,
+                l.bending_j_n_m[0].0,
+                l.bending_j_n_m[1].0,
+            ];
+            std::hint::black_box(&mut out);
+            #[allow(clippy::needless_range_loop)] // lane k of every row
+            for k in 0..N {
+                if MaskX::lane_set(active, k) {
+                    let loads = bond::LocalLoads {
+                        axial_n: out[0][k],
+                        shear_n: [out[1][k], out[2][k]],
+                        torsion_n_m: out[3][k],
+                        bending_i_n_m: [out[4][k], out[5][k]],
+                        bending_j_n_m: [out[6][k], out[7][k]],
+                    };
+                    sink.put_loads(base + k, loads);
+                }
+            }
+            continue;
+        }
         // The lane outputs go through memory, lane-major: stores of whole lanes are what
         // makes LLVM's SLP vectoriser build the law in vector registers (extracting the
         // lanes one by one for the sums instead makes it pack across components).
@@ -947,6 +1042,20 @@ fn lanes<const N: usize>(
     state: &State,
     active: MaskX<N>,
 ) -> (bond::ActionL<F64x<N>>, MaskX<N>) {
+    let (d, loads) = lane_loads::<N>(blk, attach_j, off, state, active);
+    let fails = fails_l(&loads, failure, off);
+    (action_l(&loads, &d.frame), fails)
+}
+
+/// Deformation and local loads of the `N` bonds `off..off + N` of a block.
+#[inline(always)]
+fn lane_loads<const N: usize>(
+    blk: &BondBlock,
+    attach_j: &[[f64; BLOCK]; 4],
+    off: usize,
+    state: &State,
+    active: MaskX<N>,
+) -> (bond::DeformationL<F64x<N>>, LoadsL<F64x<N>>) {
     // Gather the particle states of both ends.
     let mut x = [[[0.0; N]; 3]; 2];
     let mut q = [[[0.0; N]; 4]; 2];
@@ -991,8 +1100,7 @@ fn lanes<const N: usize>(
         bending_off_n_m_rad: ld(&blk.bending_off_n_m_rad, off),
     };
     let loads = local_loads_l(&c, &d);
-    let fails = fails_l(&loads, failure, off);
-    (action_l(&loads, &d.frame), fails)
+    (d, loads)
 }
 
 /// The SPEC.md section 2 failure test of [`bond::fails`] in squared form, per lane:
@@ -1176,6 +1284,37 @@ mod tests {
                 failed > 0 && intact > 100,
                 "{failed} failed, {intact} intact"
             );
+        }
+    }
+
+    /// `World::observables` with the bond loads by the kernel (every path) equals the one
+    /// by the scalar law bit for bit, on the disturbed state of spherical_random (large
+    /// rotations, bonds past their strength, a padding lane in the last block) with every
+    /// fifth bond broken. Catches a lane's loads given to another bond or a component mixed
+    /// up, a broken bond or a padding lane counted, intact bonds visited out of bond order
+    /// (the sums' bits), a bond left out.
+    #[test]
+    fn observables_by_the_kernel_are_the_scalar_law_s() {
+        let params = Params::default();
+        let s = spherical_random(params.particle_radius_m, 1).unwrap();
+        let mut world = World::new(&params, &s).unwrap();
+        let (mut bonds, p) = disturbed(&world, 7);
+        for k in (0..bonds.len()).step_by(5) {
+            bonds.intact[k] = false;
+        }
+        world.bonds = bonds;
+        world.particles = p;
+        let n = world.particles.len();
+        world.bond_kernel.ensure(&world.bonds, n);
+        let scalar = world.observables_by(false);
+        assert!(scalar.broken_bonds > 80 && scalar.intact_bonds > 300);
+        assert!(scalar.peak_bond_stress_pa > 0.0 && scalar.total_shear_bond_stress_pa > 0.0);
+        for path in KernelPath::supported() {
+            world.bond_kernel.set_path(Some(path));
+            let lanes = world.observables_by(true);
+            assert_eq!(lanes, scalar, "{path:?}");
+            // Also -0.0 against 0.0 (the shortest round-trip representation of each value).
+            assert_eq!(format!("{lanes:?}"), format!("{scalar:?}"), "{path:?}");
         }
     }
 

@@ -1026,6 +1026,12 @@ impl World {
 
     /// The observables of the current state.
     pub fn observables(&self) -> Observables {
+        self.observables_by(true)
+    }
+
+    /// [`Self::observables`] with the bond loads by the bond kernel where it is built
+    /// (`use_kernel`), else by the scalar law.
+    pub(super) fn observables_by(&self, use_kernel: bool) -> Observables {
         let mut o = Observables {
             time_s: self.time_s,
             reaction_force_n: self.platens.top_reaction_n,
@@ -1034,15 +1040,13 @@ impl World {
             kinetic_energy_j: self.particles.kinetic_energy_j(),
             ..Observables::default()
         };
+        o.broken_bonds = self.bonds.intact.iter().filter(|&&ok| !ok).count();
         let mut first = true;
         let mut gapped = 0usize;
-        for k in 0..self.bonds.len() {
-            if !self.bonds.intact[k] {
-                o.broken_bonds += 1;
-                continue;
-            }
+        // Every intact bond in bond order, with its local loads.
+        let mut add = |k: usize, loads: LocalLoads| {
             o.intact_bonds += 1;
-            let s = self.bond_loads(k).stresses(self.bonds.section[k].radius_m);
+            let s = loads.stresses(self.bonds.section[k].radius_m);
             let current_length_m = self.bond_current_length_m(k);
             let strain = bond_strain(self.bonds.section[k].length_m, current_length_m);
             o.total_compressive_bond_stress_pa += s.compressive_pa;
@@ -1073,6 +1077,23 @@ impl World {
                 o.max_tensile_bond_stress_pa = o.max_tensile_bond_stress_pa.max(s.tensile_pa);
                 o.max_shear_bond_stress_pa = o.max_shear_bond_stress_pa.max(s.shear_pa);
                 o.max_bond_strain = o.max_bond_strain.max(strain);
+            }
+        };
+        // The loads by the bond kernel (in lanes) where it is built for these bonds, else
+        // by the scalar law (the same bits: test `observables_by_the_kernel_are_the_scalar_law_s`).
+        let p = &self.particles;
+        if !use_kernel
+            || !self.bond_kernel.each_local_loads(
+                &self.bonds,
+                &p.position_m,
+                &p.orientation,
+                &mut add,
+            )
+        {
+            for k in 0..self.bonds.len() {
+                if self.bonds.intact[k] {
+                    add(k, self.bond_loads(k));
+                }
             }
         }
         let (fragments, largest) = self.fragments();
