@@ -32,7 +32,10 @@
 //! (`fmi2FreeInstance`) joins its threads. The variable getters and setters run on the
 //! caller's thread instead ([`runs_on_caller`]): they only copy values and read the world's
 //! observables (sequential code), and the hand-off to a pool thread and back (about 15 us
-//! per call, measured on the cube's quasi-static run) would cost more than they do.
+//! per call, measured on the cube's quasi-static run) would cost more than they do. So
+//! does a quasi-static `fmi2DoStep` on a world small enough that the equilibrium solve is
+//! sequential code ([`World::equilibrate_is_sequential`]); the explicit rest of such a step
+//! after a bond failure onset runs in the pool.
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -338,6 +341,17 @@ impl Instance {
         f: FmiFunction,
         body: impl FnOnce(&mut Self) -> FmiResult<T> + Send,
     ) -> FmiResult<T> {
+        let on_caller = runs_on_caller(f, self.model.state);
+        self.call_where(f, on_caller, body)
+    }
+
+    /// [`Self::call`] on the caller's thread if `on_caller`, else in the pool.
+    fn call_where<T: Send>(
+        &mut self,
+        f: FmiFunction,
+        on_caller: bool,
+        body: impl FnOnce(&mut Self) -> FmiResult<T> + Send,
+    ) -> FmiResult<T> {
         if !matches!(
             f,
             FmiFunction::GetReal
@@ -347,7 +361,7 @@ impl Instance {
         ) {
             self.outputs_cache = None;
         }
-        let mut result = if runs_on_caller(f, self.model.state) {
+        let mut result = if on_caller {
             self.check_call(f).and_then(|()| body(self))
         } else {
             match self.pool_for_call() {
@@ -546,7 +560,17 @@ impl Instance {
     /// `current_communication_point_s + step_s` with the platen on a linear ramp to the set
     /// `platen_displacement` (or on the Taylor path of the input derivatives).
     pub fn do_step(&mut self, current_communication_point_s: f64, step_s: f64) -> FmiResult<()> {
-        self.call(FmiFunction::DoStep, |s| {
+        // A quasi-static step that reaches no parallel code runs on the caller's thread
+        // (module docs, "Threads"); its explicit rest after a bond failure onset goes to the
+        // pool (`quasi_static_step`).
+        let on_caller = self.model.state == State::StepComplete
+            && self.model.active_solver == Solver::QuasiStatic
+            && self
+                .model
+                .world
+                .as_ref()
+                .is_some_and(World::equilibrate_is_sequential);
+        self.call_where(FmiFunction::DoStep, on_caller, |s| {
             let (tc, h) = (current_communication_point_s, step_s);
             let (tc_text, h_text) = (real(tc), real(h));
             if !(h.is_finite() && h > 0.0) {
@@ -733,12 +757,15 @@ impl Instance {
             ),
         );
         if rest_s > 0.0 {
+            // In the pool: this step may have run on the caller's thread (`do_step`); on
+            // one of the pool's threads `install` runs it in place.
+            let pool = self.pool_for_call()?;
             let world = self
                 .model
                 .world
                 .as_mut()
                 .ok_or_else(|| FmiError::failed("no world (internal error)"))?;
-            return Ok(world.advance(rest_s, &rest));
+            return Ok(pool.install(|| world.advance(rest_s, &rest)));
         }
         Ok(Ok(()))
     }
