@@ -1290,9 +1290,10 @@ mod tests {
     /// `World::observables` with the bond loads by the kernel (every path) equals the one
     /// by the scalar law bit for bit, on the disturbed state of spherical_random (large
     /// rotations, bonds past their strength, a padding lane in the last block) with every
-    /// fifth bond broken. Catches a lane's loads given to another bond or a component mixed
-    /// up, a broken bond or a padding lane counted, intact bonds visited out of bond order
-    /// (the sums' bits), a bond left out.
+    /// fifth bond broken. Catches a lane's loads given to another bond (seen failing with
+    /// the axial force of the next lane) or a component mixed up that the stresses see (not
+    /// the two shear components: only their norm enters), a broken bond or a padding lane
+    /// counted, intact bonds visited out of bond order (the sums' bits), a bond left out.
     #[test]
     fn observables_by_the_kernel_are_the_scalar_law_s() {
         let params = Params::default();
