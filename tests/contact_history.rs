@@ -105,3 +105,43 @@ fn platen_history(k: usize, z_touch: f64, into: f64) {
         "platen contact of {k}: stale history: {f:?}"
     );
 }
+
+/// A platen contact's history survives a refresh of the platens' candidate list while the
+/// contact lasts: sphere 1 (held) pressed 1 um into the bottom platen is slid at 0.1 mm/s
+/// for 1 ms (history 1e-7 m, force S_t 1e-7 = 8.8e-3 N, below mu F_n: sticks), while
+/// sphere 2 flies past far above at 1 m/s: it moves 1 mm, the neighbour list is rebuilt
+/// about every 0.2 mm (half its skin 0.2 r), and each rebuild refreshes the candidate list
+/// [0, 1] (sphere 0, held, sets the top platen at 21 r). The force is S_t v t within 1e-6
+/// relative, as without refreshes. Catches a refresh that resets the history of a particle
+/// that stays in the list (a broken merge of the old and new lists).
+#[test]
+fn platen_history_survives_a_refresh_of_the_candidates() {
+    let d = 1e-6;
+    let mut w = unbonded_world(
+        &Params::default(),
+        &[
+            Vector3::new(-20.0 * R, 0.0, 20.0 * R),
+            Vector3::new(0.0, 0.0, R),
+            Vector3::new(0.0, 20.0 * R, 10.0 * R),
+        ],
+    );
+    assert_eq!(w.platens().bottom_z_m, 0.0);
+    w.set_constraint(0, Constraint::Fixed);
+    w.set_constraint(1, Constraint::Fixed);
+    w.particles_mut().position_m[1].z = R - d;
+    w.particles_mut().velocity_m_s[2] = Vector3::new(1.0, 0.0, 0.0);
+    let (v, t) = (1e-4, 1e-3);
+    slide(&mut w, 1, v, t);
+    assert_eq!(w.platens().candidates, vec![0, 1]);
+    assert!(
+        w.particles().position_m[2].x > 0.9e-3,
+        "sphere 2 did not fly"
+    );
+    let s_t = 8.0 * g_star_platen() * (R * d).sqrt();
+    let f_x = w.particles().force_n[1].x;
+    assert!(
+        (f_x.abs() - s_t * v * t).abs() < 1e-6 * s_t * v * t,
+        "stored {f_x} vs {}",
+        s_t * v * t
+    );
+}
