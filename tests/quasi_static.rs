@@ -720,6 +720,45 @@ fn sphere_answer_does_not_depend_on_the_number_of_calls() {
     }
 }
 
+/// The answer does not depend on where Newton starts (module docs, "Singular cases"):
+/// spherical_random (seed 1) 0 -> 1 mm in 500 calls, every call from the committed state
+/// (no predictor, as in the first call and after a cut; the kept factorisation and its
+/// reuse as usual), against the explicit run at 0.2 mm/s at 1 mm (typed from
+/// tests/python/golden/slow_ramp_spherical_random.csv). Newton there starts a whole
+/// increment away from the equilibrium, and a step with the regularised tangent has a
+/// large part along the free rotation about the line through the two platen contacts
+/// (no stiffness: any residual component along it is amplified by ~1e8). Without the rule
+/// that projects the corrections out of that rotation (measured): force 7.4e-6 and peak
+/// stress 9.0e-5 from the reference at 1 mm; with it 8.9e-7 and 1.0e-6, as the predictor's
+/// run. Tolerance 1e-5 in force and peak stress. ~1.5 s (release).
+#[test]
+fn sphere_answer_does_not_depend_on_the_newton_start() {
+    let params = Params {
+        seed: 1,
+        ..Params::default()
+    };
+    let s = StructureKind::SphericalRandom.build(&params).unwrap();
+    let mut w = World::new(&params, &s).unwrap();
+    let calls = 500;
+    for k in 1..=calls {
+        w.forget_quasi_static_path();
+        let u = 1e-3 * k as f64 / calls as f64;
+        converged(w.equilibrate(u, 5.0 / calls as f64).unwrap());
+    }
+    let o = w.observables();
+    // Explicit, 0.2 mm/s, at u = 1 mm.
+    let (force_n, peak_pa) = (46.86123319780398, 15148506.245350108);
+    println!(
+        "F {:.9} N ({:.1e}), peak {:.6e} Pa ({:.1e})",
+        o.reaction_force_n,
+        rel(o.reaction_force_n, force_n),
+        o.peak_bond_stress_pa,
+        rel(o.peak_bond_stress_pa, peak_pa)
+    );
+    assert!(rel(o.reaction_force_n, force_n) < 1e-5, "{o:?}");
+    assert!(rel(o.peak_bond_stress_pa, peak_pa) < 1e-5, "{o:?}");
+}
+
 /// Issue 11: a trial state that moves a particle out of reach of a contact must not lose
 /// the contact's committed tangential history. Particle 1 (free) is bonded to particle 0
 /// (fixed) and touches particle 2 (fixed, above it); platens off. External forces on

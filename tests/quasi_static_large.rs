@@ -1,6 +1,7 @@
 //! The quasi-static solver on a block of >= 10^4 particles (issue 11): a survey, not a
 //! check. `#[ignore]`d (minutes); run with
-//! `QL_CELLS=11 QL_STEPS=5 cargo test --release --test quasi_static_large -- --ignored --nocapture`.
+//! `QL_CELLS=11 QL_STEPS=5 cargo test --release --test quasi_static_large -- --ignored --nocapture`
+//! (`QL_START_UM=300`: first one call to 0.3 mm, then the steps from there).
 //! Prints per communication step (0 -> 1 mm in 500 steps, 2 um each) the Newton iterations,
 //! factorisations and their time, the GMRES solves, their iterations and the time of the
 //! preconditioner applications (the large-block method, `sparse`), and the wall time;
@@ -16,13 +17,25 @@ fn diamond_block_first_steps() {
     let env = |k: &str, d: usize| std::env::var(k).map_or(d, |v| v.parse().unwrap());
     let cells = env("QL_CELLS", 11);
     let steps = env("QL_STEPS", 3);
+    // QL_START_UM: one first call from 0 to that displacement (um), then the ramp's steps
+    // from there (to reach a late part of the ramp cheaply).
+    let start_m = env("QL_START_UM", 0) as f64 * 1e-6;
     let params = Params::default();
     let s = StructureKind::DiamondBlock(cells).build(&params).unwrap();
     let mut w = World::new(&params, &s).unwrap();
     println!("diamond_block_{cells}: {} particles", s.centres_m.len());
     let total = Instant::now();
+    if start_m > 0.0 {
+        let t0 = Instant::now();
+        let r = w.equilibrate(start_m, 1e-3).unwrap();
+        println!(
+            "to {:.1} um in one call: {:.1} s, {r:?}",
+            start_m * 1e6,
+            t0.elapsed().as_secs_f64()
+        );
+    }
     for k in 1..=steps {
-        let u = 1e-3 * k as f64 / 500.0;
+        let u = start_m + 1e-3 * k as f64 / 500.0;
         let t0 = Instant::now();
         let r = match w.equilibrate(u, 1e-3).unwrap() {
             QuasiStaticOutcome::Converged(r) => r,
@@ -30,7 +43,7 @@ fn diamond_block_first_steps() {
         };
         let f = w.observables().reaction_force_n;
         println!(
-            "step {k} (u = {:.1} um): {:.1} s, {} Newton, {} factorisations ({:.2} s each), {} sub-increments, solves {:.1} s (GMRES {} solves, {} iterations, preconditioner {:.1} s), tangents {:.1} s, {} residual evaluations, F = {f:.6e} N",
+            "step {k} (u = {:.1} um): {:.1} s, {} Newton, {} factorisations ({:.2} s each), {} sub-increments, solves {:.1} s (GMRES {} solves, {} iterations, preconditioner {:.1} s), tangents {:.1} s, {} residual evaluations, GMRES short of tolerance {} (worst {:.1e}), LU fallbacks {} (LDL^T failed) + {} (GMRES), F = {f:.6e} N",
             u * 1e6,
             t0.elapsed().as_secs_f64(),
             r.newton_iterations,
@@ -43,6 +56,10 @@ fn diamond_block_first_steps() {
             r.preconditioner_time_s,
             r.tangent_time_s,
             r.residual_evaluations,
+            r.krylov_failures,
+            r.worst_krylov_residual,
+            r.lu_fallbacks_ldlt,
+            r.lu_fallbacks_krylov,
         );
     }
     println!("{steps} steps: {:.1} s", total.elapsed().as_secs_f64());

@@ -4,8 +4,9 @@ within a budget: the first `--qs-steps` quasi-static communication steps and the
 and scaled to 500 steps (printed as "extrapolated"; the quasi-static cost per step is not
 constant along the ramp: the first step factorises most, see the per-step times printed),
 in wall time and in the CPU time of the process (the fairer comparison on a shared machine).
-Newton iterations per step and time per factorisation come from the counters the FMU logs
-at fmi2Terminate.
+Newton iterations per step, time per factorisation, the GMRES solves short of tolerance
+and the LU fallbacks by cause come from the counters the FMU logs at fmi2Terminate; each
+quasi-static step's wall and CPU time is printed as it ends.
 
     .venv/bin/python python/benchmarks/quasi_static_large.py [--cells 11]
         [--qs-steps 3] [--explicit-steps 5] [--threads 1] [--fmu PATH]
@@ -26,10 +27,12 @@ from quasi_static import EXPLICIT_STEP_S, FINAL_M, FMU, STEPS, SUMMARY, Instance
 from fmpy import extract  # noqa: E402
 
 
-def timed_steps(inst, steps):
+def timed_steps(inst, steps, progress=None):
     """Wall and CPU time (s; the CPU time of the process, all its threads) of each of the
     first `steps` fmi2DoStep calls of the ramp. On a shared machine the CPU time is the
-    fairer comparison: the wall time also counts the time the process waited for a core."""
+    fairer comparison: the wall time also counts the time the process waited for a core.
+    With `progress` (a label) each step's times are printed as it ends (a long run that is
+    stopped early still shows them)."""
     vr_u = inst.vrs["platen_displacement"][0]
     wall, cpu = [], []
     for k in range(steps):
@@ -39,6 +42,9 @@ def timed_steps(inst, steps):
                         communicationStepSize=EXPLICIT_STEP_S)
         wall.append(time.perf_counter() - t0)
         cpu.append(time.process_time() - c0)
+        if progress:
+            print(f"{progress} step {k + 1}: {wall[-1]:.2f} s wall, {cpu[-1]:.2f} s CPU",
+                  flush=True)
     return wall, cpu
 
 
@@ -70,7 +76,7 @@ def main():
               f"{per_ex:.2f} s per step -> {per_ex * STEPS:.0f} s for {STEPS} steps (extrapolated); "
               f"CPU {cpu_ex:.2f} s per step")
         qs = Instance(a.fmu, unzip_dir, {**start, "solver": "quasi_static"})
-        t_qs, c_qs = timed_steps(qs, a.qs_steps)
+        t_qs, c_qs = timed_steps(qs, a.qs_steps, "quasi_static")
         qs.close()
         summary = next((m for m in qs.messages if SUMMARY.search(m)), None)
         print(f"quasi_static: {sum(t_qs):.1f} s for {len(t_qs)} steps; first steps "
@@ -78,6 +84,8 @@ def main():
               f"steps: {', '.join(f'{sum(c) / len(c):.2f}' for c in chunks(t_qs, 10))} s; "
               f"slowest {max(t_qs):.1f} s")
         if summary:
+            # With the large-block method's counters: GMRES solves short of tolerance and
+            # the LU fallbacks by cause.
             print(summary)
             steps, newton, facts, per_fact = SUMMARY.search(summary).groups()
             print(f"Newton iterations per step {int(newton) / int(steps):.2f}, factorisations "

@@ -133,6 +133,13 @@ pub struct QuasiStaticStats {
     pub factorizations: u64,
     /// Wall time spent in the factorisations (s).
     pub factorization_time_s: f64,
+    /// GMRES solves of the large-block method that stopped short of their tolerance.
+    pub krylov_failures: u64,
+    /// LU factorisations of K the large-block method fell back to: the LDL^T of the
+    /// symmetric part failed, or GMRES did not converge with a fresh one.
+    pub lu_fallbacks_ldlt: u64,
+    /// See `lu_fallbacks_ldlt`.
+    pub lu_fallbacks_krylov: u64,
 }
 
 impl QuasiStaticStats {
@@ -142,6 +149,9 @@ impl QuasiStaticStats {
         self.sub_increments += u64::from(r.sub_increments);
         self.factorizations += u64::from(r.factorizations);
         self.factorization_time_s += r.factorization_time_s;
+        self.krylov_failures += u64::from(r.krylov_failures);
+        self.lu_fallbacks_ldlt += u64::from(r.lu_fallbacks_ldlt);
+        self.lu_fallbacks_krylov += u64::from(r.lu_fallbacks_krylov);
     }
 
     /// The line logged at `fmi2Terminate` (the benchmark reads it).
@@ -151,7 +161,8 @@ impl QuasiStaticStats {
         format!(
             "quasi_static solver: {} steps, {} Newton iterations ({:.2} per step), {} \
              sub-increments ({:.2} per step), {} factorisations ({:.2} per step), {:.3e} s per \
-             factorisation ({:.3e} s in all)",
+             factorisation ({:.3e} s in all), {} GMRES solves short of tolerance, {} LU \
+             fallbacks ({} LDL^T failed, {} GMRES not converged)",
             self.steps,
             self.newton_iterations,
             per(self.newton_iterations),
@@ -160,7 +171,11 @@ impl QuasiStaticStats {
             self.factorizations,
             per(self.factorizations),
             per_factorization_s,
-            self.factorization_time_s
+            self.factorization_time_s,
+            self.krylov_failures,
+            self.lu_fallbacks_ldlt + self.lu_fallbacks_krylov,
+            self.lu_fallbacks_ldlt,
+            self.lu_fallbacks_krylov,
         )
     }
 }

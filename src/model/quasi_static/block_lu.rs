@@ -656,7 +656,7 @@ mod tests {
             });
             let mut x = r.clone();
             let sb = time(&mut || block.solve(&mut x));
-            let ss = time(&mut || sparse.solve(&mut x, &mut report));
+            let ss = time(&mut || assert!(sparse.solve(&mut x, &mut report)));
             println!(
                 "{} ({} free particles): factorisation block {:.3} ms / faer {:.3} ms, solve block {:.1} us / faer {:.1} us, {} off-diagonal blocks per factor",
                 s.name,

@@ -28,13 +28,18 @@ pub struct Gmres {
     /// Givens rotations (cos, sin) and the rotated right-hand side beta e_1.
     rot: Vec<(f64, f64)>,
     g: Vec<f64>,
+    /// ||b - A x|| / ||b|| of the minimiser over the Krylov space at the end of the last
+    /// solve (also when it stopped short of the tolerance; infinite after a non-finite
+    /// value).
+    last_relative_residual: f64,
 }
 
 impl Gmres {
     /// Solves A x = b from x = 0 to ||b - A x|| <= `rel_tol` ||b|| in at most `max_iters`
     /// iterations (each one `apply_a` and one `precond`, which solves M y = v in place);
-    /// returns the iterations, or `None` (x unspecified) when the tolerance was not
-    /// reached or a value was not finite.
+    /// returns the iterations, or `None` when the tolerance was not reached (x then the
+    /// minimiser over the Krylov space of `max_iters` iterations, its relative residual
+    /// [`Self::last_relative_residual`]) or a value was not finite (x unspecified).
     pub fn solve(
         &mut self,
         mut apply_a: impl FnMut(&[f64], &mut [f64]),
@@ -47,6 +52,7 @@ impl Gmres {
         let n = b.len();
         x.fill(0.0);
         let beta = norm(b);
+        self.last_relative_residual = if beta.is_finite() { 0.0 } else { f64::INFINITY };
         if beta == 0.0 {
             return Some(0);
         }
@@ -94,6 +100,7 @@ impl Gmres {
             let (a, b) = (h[j], h[j + 1]);
             let r = a.hypot(b);
             if !(r.is_finite() && r > 0.0) {
+                self.last_relative_residual = f64::INFINITY;
                 return None;
             }
             let (c, s) = (a / r, b / r);
@@ -104,11 +111,15 @@ impl Gmres {
             self.g[j] = c * gj;
             self.g.push(-s * gj);
             // |g_{j+1}| is the residual norm of the minimiser over the Krylov space.
+            self.last_relative_residual = self.g[j + 1].abs() / beta;
             if self.g[j + 1].abs() <= target || hn == 0.0 {
                 self.finish(j + 1, x);
                 return Some(j + 1);
             }
         }
+        // Out of iterations: x is the minimiser over the Krylov space all the same (its
+        // relative residual `last_relative_residual`), for a caller that can use it.
+        self.finish(max_iters, x);
         None
     }
 
@@ -126,6 +137,12 @@ impl Gmres {
                 *xk += yi * zk;
             }
         }
+    }
+
+    /// ||b - A x|| / ||b|| reached by the last solve (diagnostics: how far a solve that
+    /// returned `None` stopped from its tolerance).
+    pub fn last_relative_residual(&self) -> f64 {
+        self.last_relative_residual
     }
 
     fn grow(&mut self, n: usize, max_iters: usize) {

@@ -123,8 +123,18 @@
 //!   points to 4e-4. Rule: after every converged increment, the increment the predictor
 //!   keeps has its part along these rotations removed, in the metric of the particles'
 //!   masses and moments of inertia (the explicit solver, starting at rest with no load
-//!   about the free axis, gains no angular momentum about it). The committed equilibrium
-//!   is Newton's; only where the next Newton starts changes. Without the rule the
+//!   about the free axis, gains no angular momentum about it), and so is every Newton
+//!   correction, with the free rotations of the iterate it is taken from (found at each
+//!   iteration: in the first call the second platen contact appears during the solve).
+//!   So the increment from the committed state carries no part along a free rotation
+//!   whether Newton starts from the predictor or from the committed state (the first
+//!   call, after a cut). A regularised tangent turns any residual component along such a
+//!   rotation into a step ~1e8 times larger along it; without the projection of the
+//!   corrections, spherical_random to 1 mm in 500 calls each started from the committed
+//!   state was 9.0e-5 off the explicit reference in the peak stress (with the kept
+//!   factorisation; 3.9e-6 with a fresh one at every call), with it 1.0e-6, as with the
+//!   predictor (tests/quasi_static.rs,
+//!   `sphere_answer_does_not_depend_on_the_newton_start`). Without the rule the
 //!   predictor extrapolated the rotation that Newton had left, the rotation grew
 //!   (spherical_random to 1 mm in 500 calls with a cubic predictor: 3.1 rad about the
 //!   line, measured on a particle's orientation), the two end particles rolled on the
@@ -151,13 +161,8 @@
 //!   same error.
 //! - External forces and gravity are applied in full in every sub-increment (only the
 //!   platen displacement is cut).
-//! - The free-rotation rule (see "Singular cases") keeps the rotation out of the predictor
-//!   only; a Newton solve that starts far from the equilibrium can still move along it.
-//!   Without any predictor (every call from the committed state) spherical_random turns
-//!   about the line by 2.6e-2 rad more than with it by 1 mm, and its peak stress there is
-//!   1.0e-3 from the reference. Newton starts from the committed state in the first call
-//!   and after every cut (the history is cleared); the runs measured above had no cut.
-//!   Zero-stiffness modes that are not rigid rotations of a component (e.g. the spin of a
+//! - The free-rotation rule (see "Singular cases") covers the rigid rotations of a
+//!   component only: zero-stiffness modes that are not (e.g. the spin of a
 //!   particle held only by contacts about their common normal) are not covered, nor are
 //!   components touching a held particle.
 //! - The work buffers and the kept factorisation are not state: a cloned or deserialised
@@ -247,6 +252,25 @@ pub struct QuasiStaticReport {
     /// Wall time of the preconditioner applications in those solves (s; part of
     /// `solve_time_s`).
     pub preconditioner_time_s: f64,
+    /// GMRES solves that stopped short of their tolerance (module `sparse`: then the
+    /// fallbacks), and the largest relative residual ||K x - r|| / ||r|| one of them
+    /// stopped at (0 when none did).
+    pub krylov_failures: u32,
+    /// See `krylov_failures`.
+    pub worst_krylov_residual: f64,
+    /// LU factorisations of K that the large-block method fell back to (module `sparse`)
+    /// because the LDL^T of the symmetric part failed (a zero or non-finite pivot).
+    pub lu_fallbacks_ldlt: u32,
+    /// LU factorisations of K that the large-block method fell back to because GMRES did
+    /// not reach its tolerance with a fresh LDL^T.
+    pub lu_fallbacks_krylov: u32,
+    /// LDL^T factorisations in double precision after GMRES did not reach its tolerance
+    /// with the single-precision one of the current tangent.
+    pub double_ldlt_retries: u32,
+    /// GMRES solves short of the tolerance whose best iterate was taken as an inexact
+    /// Newton step (above `sparse::LU_FALLBACK_MAX_BLOCKS` free particles, where there is
+    /// no LU fallback).
+    pub krylov_inexact_steps: u32,
 }
 
 /// How a quasi-static call ended.
@@ -344,12 +368,13 @@ impl Cache {
     }
 
     /// Solves K x = rhs in place with the kept factorisation (factorisations that `lu`'s
-    /// solve does as fallbacks count in `report`).
-    fn solve(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) {
+    /// solve does as fallbacks count in `report`); false when there is no usable solution.
+    fn solve(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) -> bool {
         if self.small_active {
             self.small.solve(rhs);
+            true
         } else {
-            self.lu.solve(rhs, report);
+            self.lu.solve(rhs, report)
         }
     }
 }
@@ -525,6 +550,14 @@ impl World {
             fraction: hi,
             report,
         })
+    }
+
+    /// Forgets the converged increments the predictor extrapolates and the secant pairs
+    /// (as after a cut; the kept factorisation stays): the next call starts Newton from
+    /// the committed state. For tests and diagnostics.
+    pub fn forget_quasi_static_path(&mut self) {
+        self.quasi_static.increments.clear();
+        self.quasi_static.secant.clear();
     }
 
     /// The residual and consistent tangent at the committed state plus the trial
@@ -814,8 +847,17 @@ impl World {
         let Some((du, _)) = cache.increments.front_mut() else {
             return;
         };
+        self.remove_free_rotations(&modes, layout, du);
+    }
+
+    /// Removes from `du` (6 per free particle: dx (m), theta (rad)) its part along the rigid
+    /// rotations `modes` ([`Self::free_rotations`], about the axes through each mode's point,
+    /// arms from the particles' current positions), in the metric of the particles' masses
+    /// and moments of inertia (module docs, "Singular cases"): the predictor's increments
+    /// and Newton's corrections.
+    fn remove_free_rotations(&self, modes: &[FreeRotation], layout: &Layout, du: &mut [f64]) {
         let p = &self.particles;
-        for m in &modes {
+        for m in modes {
             // Amplitudes alpha of the rigid rotations phi_a (dx_i = a x (x_i - point),
             // theta_i = a) that minimise |du - sum alpha_a phi_a| in the mass metric:
             // G alpha = b, G_ab = phi_a . M phi_b, b_a = phi_a . M du.
@@ -1005,12 +1047,23 @@ impl World {
                 // With the residual within tolerance the solve only has to tell whether
                 // the correction's energy is (sparse::CHECK_TOLERANCE).
                 cache.lu.set_check_only(small);
-                cache.solve(step, report);
+                let solved = cache.solve(step, report);
                 report.solve_time_s += t0.elapsed().as_secs_f64();
+                if !solved {
+                    report.residual_evaluations += evals.get();
+                    return Attempt::NotConverged {
+                        residual_n: e.norm_n,
+                        tolerance_n: tol_r,
+                    };
+                }
                 if secant_used {
                     cache.secant.correct(step);
                     zero_pinned(&e.pinned, step);
                 }
+                // No part along the free rotations of the current iterate (the world holds
+                // it, `e` its evaluation; module docs, "Singular cases").
+                let modes = self.free_rotations(layout, e);
+                self.remove_free_rotations(&modes, layout, step);
                 let energy = step.iter().zip(&e.r).map(|(a, b)| a * b).sum::<f64>().abs();
                 if small && energy <= tol_e {
                     // The residual is within tolerance and the correction it asks for has

@@ -26,10 +26,21 @@
 //!   preconditioner while that staleness has cost at most [`STALE_ITERATIONS`] GMRES
 //!   iterations in total beyond the count of the first solve after the factorisation; the
 //!   next `factor` then factorises anew (the classic rent-or-buy rule: staleness never costs
-//!   more than the factorisations it saves). Should GMRES not reach the tolerance in
-//!   [`ITERATIVE_MAX_ITERS`] iterations with a stale preconditioner, the current S is
-//!   factorised and the solve retried; should the LDL^T hit a zero pivot or GMRES fail with
-//!   the current one, the LU of K is computed and used instead.
+//!   more than the factorisations it saves; every solve counts, the check-only ones
+//!   included). Should GMRES not reach the tolerance in [`ITERATIVE_MAX_ITERS`] iterations
+//!   with a stale preconditioner, the current S is factorised and the solve retried with
+//!   [`ITERATIVE_RETRY_ITERS`]; with a single-precision LDL^T of the current S, once more
+//!   with one in double precision. Only then, and only up to [`LU_FALLBACK_MAX_BLOCKS`]
+//!   free particles, is the LU of K computed and used instead (also when the LDL^T hits a
+//!   zero pivot in both precisions). Beyond that size the best GMRES iterate (its relative
+//!   residual below 1: GMRES minimises it) is Newton's step, an inexact one that the exact
+//!   residual, the line search and the sub-increments judge; without one (a failed
+//!   LDL^T, a non-finite value) the solve fails and the increment is halved. The LU on
+//!   10^4 particles costs 64-79 s and 4.2 GB per factorisation against 1-3 s for the
+//!   LDL^T: late in the ramp of `diamond_block_11` GMRES with the current LDL^T stopped at
+//!   1.1e-2 to 2.9e-2 after 40 iterations (tolerance 1e-2), and each such solve took the LU
+//!   ([`ITERATIVE_RETRY_ITERS`]). The counters of each call (`QuasiStaticReport`) say how
+//!   often each fallback happened and why.
 //!
 //!   A solve that only checks convergence (Newton's residual is within its tolerance and it
 //!   asks for the energy of the correction, `set_check_only`) stops at [`CHECK_TOLERANCE`].
@@ -220,9 +231,22 @@ pub const CHECK_TOLERANCE: f64 = 1e-2;
 /// 0.09 s, numeric factorisation 0.6-1.1 s against 1.35-1.85 s, 35.6 s against 58.6 s for
 /// the 14 steps.
 pub const SINGLE_PRECISION_FACTOR: bool = true;
-/// GMRES iterations before the fallbacks (module docs; the Krylov basis of 68,424
-/// unknowns then takes 44 MB).
+/// GMRES iterations with a stale LDL^T before it is refactorised (module docs; the Krylov
+/// basis of 68,424 unknowns then takes 44 MB).
 pub const ITERATIVE_MAX_ITERS: usize = 40;
+/// GMRES iterations with the LDL^T of the current tangent before the next fallback (module
+/// docs; the Krylov basis of 68,424 unknowns then takes 132 MB). Measured on
+/// `diamond_block_11` (`tests/quasi_static_large.rs`, 2 um steps, loaded machine): with the
+/// LDL^T of the current tangent GMRES took 8 iterations per solve at the first step, 12
+/// at step 40, 30 at step 116, and from step 174 (0.348 mm) on it stopped at 1.1e-2 to
+/// 2.9e-2 after 40 (the tolerance 1e-2), where each of those solves fell back to the LU of
+/// K (74-79 s per factorisation, against 2.8 s for the LDL^T there).
+pub const ITERATIVE_RETRY_ITERS: usize = 120;
+/// Free particles up to which a failure of the iterative method falls back to the LU of K
+/// (module docs). The LU's numeric factorisation (`LU` table of the README, loaded
+/// machine): 2.4 s at 3,056 particles, 13.8 s and 0.9 GB at 4,501, 64 s and 4.2 GB at
+/// 11,404 (74-79 s late in the ramp).
+pub const LU_FALLBACK_MAX_BLOCKS: usize = 3500;
 /// Extra GMRES iterations (module docs) that a kept LDL^T of an earlier tangent may cost
 /// before the next tangent is factorised: about the cost of one numeric factorisation in
 /// iterations (11,404 particles, loaded machine: 1.6-2.8 s against 0.08-0.15 s per
@@ -474,10 +498,12 @@ impl BlockLu {
                 true
             }
             Method::SymmetricPreconditioned => {
-                self.refactor_ldlt(report) || {
-                    self.stats.lu_fallbacks += 1;
-                    self.factor_lu(report)
-                }
+                self.refactor_ldlt(report, false)
+                    || (self.n_blocks <= LU_FALLBACK_MAX_BLOCKS && {
+                        self.stats.lu_fallbacks += 1;
+                        report.lu_fallbacks_ldlt += 1;
+                        self.factor_lu(report)
+                    })
             }
         };
         self.factored
@@ -490,10 +516,11 @@ impl BlockLu {
         self.method == Method::SymmetricPreconditioned
     }
 
-    /// The LDL^T of the symmetric part of the current K; false on a zero pivot.
-    fn refactor_ldlt(&mut self, report: &mut QuasiStaticReport) -> bool {
+    /// The LDL^T of the symmetric part of the current K (in double precision when `double`,
+    /// else [`SINGLE_PRECISION_FACTOR`]); false on a zero pivot.
+    fn refactor_ldlt(&mut self, report: &mut QuasiStaticReport, double: bool) -> bool {
         self.fill_symmetric_part();
-        self.ldlt_valid = self.factor_ldlt(report);
+        self.ldlt_valid = self.factor_ldlt(report, double);
         self.ldlt_current = self.ldlt_valid;
         self.stale_iterations = 0;
         self.fresh_iterations = None;
@@ -572,9 +599,9 @@ impl BlockLu {
         self.lu_valid
     }
 
-    /// LDL^T of S (symbolic on the first call for a pattern, ordered by [`ORDERING`]);
-    /// false on a zero pivot.
-    fn factor_ldlt(&mut self, report: &mut QuasiStaticReport) -> bool {
+    /// LDL^T of S (symbolic on the first call for a pattern, ordered by [`ORDERING`]), in
+    /// double precision when `double`; false on a zero pivot.
+    fn factor_ldlt(&mut self, report: &mut QuasiStaticReport, double: bool) -> bool {
         let n = 6 * self.n_blocks;
         let sym =
             SymbolicSparseColMatRef::new_checked(n, n, &self.sym_col_ptr, None, &self.sym_row_idx);
@@ -634,7 +661,7 @@ impl BlockLu {
         let t0 = Instant::now();
         // Single precision first (SINGLE_PRECISION_FACTOR); a zero or non-finite pivot
         // there falls back to double.
-        let single = SINGLE_PRECISION_FACTOR && {
+        let single = SINGLE_PRECISION_FACTOR && !double && {
             self.sym_values32.clear();
             self.sym_values32
                 .extend(self.sym_values.iter().map(|&v| v as f32));
@@ -666,8 +693,14 @@ impl BlockLu {
     }
 
     /// Solves K x = rhs by GMRES right-preconditioned with the kept LDL^T; false (rhs
-    /// unchanged) when it does not reach the tolerance in [`ITERATIVE_MAX_ITERS`].
-    fn solve_iterative(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) -> bool {
+    /// unchanged, `x` the best iterate or not finite) when it does not reach the tolerance
+    /// in `max_iters` iterations.
+    fn solve_iterative(
+        &mut self,
+        rhs: &mut [f64],
+        report: &mut QuasiStaticReport,
+        max_iters: usize,
+    ) -> bool {
         let n = rhs.len();
         let (Some(cs), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
             return false;
@@ -717,50 +750,90 @@ impl BlockLu {
             } else {
                 self.tolerance
             },
-            ITERATIVE_MAX_ITERS,
+            max_iters,
         );
         self.stats.iterative_solves += 1;
         report.krylov_solves += 1;
         report.preconditioner_time_s += precond_s;
-        report.krylov_iterations += result.unwrap_or(ITERATIVE_MAX_ITERS) as u32;
+        report.krylov_iterations += result.unwrap_or(max_iters) as u32;
         match result {
             Some(iters) => {
                 self.stats.iterative_iterations += iters as u32;
-                // The staleness is counted on the full solves only.
-                if !check_only {
-                    let fresh = *self.fresh_iterations.get_or_insert(iters);
-                    self.stale_iterations += iters.saturating_sub(fresh);
-                }
+                // The staleness is counted on every solve: the check-only ones stop at the
+                // same tolerance ([`CHECK_TOLERANCE`]), and with one Newton iteration per
+                // step they are the only solves (then a kept LDL^T was never renewed).
+                let fresh = *self.fresh_iterations.get_or_insert(iters);
+                self.stale_iterations += iters.saturating_sub(fresh);
                 rhs.copy_from_slice(&self.x);
                 true
             }
-            None => false,
+            None => {
+                report.krylov_failures += 1;
+                report.worst_krylov_residual = report
+                    .worst_krylov_residual
+                    .max(self.gmres.last_relative_residual());
+                false
+            }
         }
     }
 
     /// Solves K x = rhs in place with the kept factorisation (module docs: the LU of K, or
-    /// GMRES preconditioned by the kept LDL^T, refactorised at the current K and then
-    /// the LU of K as fallbacks); factorisations done here count in `report`.
-    pub fn solve(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) {
+    /// GMRES preconditioned by the kept LDL^T with its fallbacks); factorisations done here
+    /// count in `report`. False (rhs unspecified) when there is no usable solution.
+    pub fn solve(&mut self, rhs: &mut [f64], report: &mut QuasiStaticReport) -> bool {
         if !self.factored {
-            return;
+            return false;
         }
         if self.method == Method::SymmetricPreconditioned && !self.lu_valid {
-            if self.solve_iterative(rhs, report) {
-                return;
+            // A stale LDL^T gets the short budget (refactorising is cheaper than many
+            // iterations), one of the current S the long one.
+            let budget = if self.ldlt_current {
+                ITERATIVE_RETRY_ITERS
+            } else {
+                ITERATIVE_MAX_ITERS
+            };
+            if self.solve_iterative(rhs, report, budget) {
+                return true;
             }
-            if !self.ldlt_current && self.refactor_ldlt(report) && self.solve_iterative(rhs, report)
+            if !self.ldlt_current
+                && self.refactor_ldlt(report, false)
+                && self.solve_iterative(rhs, report, ITERATIVE_RETRY_ITERS)
             {
-                return;
+                return true;
+            }
+            // A single-precision factor of the current S: once more in double.
+            if self.ldlt_valid && self.ldlt_current && self.single {
+                report.double_ldlt_retries += 1;
+                if self.refactor_ldlt(report, true)
+                    && self.solve_iterative(rhs, report, ITERATIVE_RETRY_ITERS)
+                {
+                    return true;
+                }
+            }
+            if self.n_blocks > LU_FALLBACK_MAX_BLOCKS {
+                // No LU of this size (module docs): GMRES's best iterate, an inexact Newton
+                // step that the exact residual and the line search judge; none after a
+                // failed LDL^T or a non-finite value.
+                let usable = self.ldlt_valid && self.gmres.last_relative_residual() < 1.0;
+                if usable {
+                    report.krylov_inexact_steps += 1;
+                    rhs.copy_from_slice(&self.x);
+                }
+                return usable;
             }
             self.stats.lu_fallbacks += 1;
+            if self.ldlt_valid {
+                report.lu_fallbacks_krylov += 1;
+            } else {
+                report.lu_fallbacks_ldlt += 1;
+            }
             if !self.factor_lu(report) {
                 self.factored = false;
-                return;
+                return false;
             }
         }
         let (Some(symbolic), Some(scratch)) = (&self.symbolic, &mut self.solve_scratch) else {
-            return;
+            return false;
         };
         let n = rhs.len();
         let lu = LuRef::new_unchecked(symbolic, &self.numeric);
@@ -770,6 +843,7 @@ impl BlockLu {
             Par::Seq,
             MemStack::new(scratch),
         );
+        true
     }
 
     /// Whether the next solves only check convergence (iterative method: to
@@ -989,8 +1063,8 @@ mod tests {
         let asym = asymmetry(&it);
         println!("cube: ||K - K^T|| / ||K|| = {asym:.2e}");
         let (mut x_lu, mut x_it) = (r.clone(), r.clone());
-        lu.solve(&mut x_lu, &mut report);
-        it.solve(&mut x_it, &mut report);
+        assert!(lu.solve(&mut x_lu, &mut report));
+        assert!(it.solve(&mut x_it, &mut report));
         let s = it.stats();
         assert_eq!(s.lu_fallbacks, 0, "{s:?}");
         assert!(it.single, "the single-precision factor preconditions");
@@ -1033,8 +1107,8 @@ mod tests {
         assert_eq!(report.factorizations, 1, "the LDL^T is kept");
         assert!(lu.factor(&mut report));
         let (mut x_it, mut x_lu) = (r.clone(), r.clone());
-        it.solve(&mut x_it, &mut report);
-        lu.solve(&mut x_lu, &mut report);
+        assert!(it.solve(&mut x_it, &mut report));
+        assert!(lu.solve(&mut x_lu, &mut report));
         assert_eq!(it.stats().lu_fallbacks, 0);
         // With the LU instance's K_30 (same pattern and regularisation), not `it`'s own.
         let res = relative_residual(&lu, &x_it, &r);
@@ -1072,7 +1146,7 @@ mod tests {
             it.set_check_only(check);
             let before = it.stats().iterative_iterations;
             let mut x = r.clone();
-            it.solve(&mut x, &mut report);
+            assert!(it.solve(&mut x, &mut report));
             iters[k] = it.stats().iterative_iterations - before;
             res[k] = relative_residual(&it, &x, &r);
         }
@@ -1117,7 +1191,7 @@ mod tests {
                 let t_numeric = report.factorization_time_s / report.factorizations as f64;
                 let mut x = r.clone();
                 let t0 = Instant::now();
-                lu.solve(&mut x, &mut report);
+                assert!(lu.solve(&mut x, &mut report));
                 let t_solve = t0.elapsed().as_secs_f64();
                 let s = lu.stats();
                 println!(
