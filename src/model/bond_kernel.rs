@@ -416,13 +416,12 @@ impl BondKernel {
             return;
         }
         let path = self.path();
-        let state = State {
-            n_bonds: self.n_bonds,
-            position_m,
-            orientation,
-            attach_j: &self.attach_j,
-            failure: &self.failure,
-        };
+        let state = State::new(
+            self.n_bonds,
+            &self.attach_j,
+            &self.failure,
+            (position_m, orientation),
+        );
         let intact = &mut bonds.intact;
         // One thread: the serial sums (the same bits as the parallel paths, without their
         // duplicated bonds or buffer).
@@ -548,13 +547,12 @@ impl BondKernel {
         if n == 0 {
             return;
         }
-        let state = State {
-            n_bonds: self.n_bonds,
-            position_m,
-            orientation,
-            attach_j: &self.attach_j,
-            failure: &self.failure,
-        };
+        let state = State::new(
+            self.n_bonds,
+            &self.attach_j,
+            &self.failure,
+            (position_m, orientation),
+        );
         let mut sink = Trial {
             intact: &bonds.intact,
             actions,
@@ -583,13 +581,12 @@ impl BondKernel {
         if bonds.is_empty() {
             return true;
         }
-        let state = State {
-            n_bonds: self.n_bonds,
-            position_m,
-            orientation,
-            attach_j: &self.attach_j,
-            failure: &self.failure,
-        };
+        let state = State::new(
+            self.n_bonds,
+            &self.attach_j,
+            &self.failure,
+            (position_m, orientation),
+        );
         let mut sink = Loads {
             intact: &bonds.intact,
             f,
@@ -693,6 +690,25 @@ struct State<'a> {
     attach_j: &'a [[[f64; BLOCK]; 4]],
     /// [`BondKernel`]'s `failure` (one entry: shared by all blocks).
     failure: &'a [FailureBlock],
+}
+
+impl<'a> State<'a> {
+    /// The particle state (positions in m, orientations) with a kernel's bond count and
+    /// shared constants (its fields, borrowed one by one).
+    fn new(
+        n_bonds: usize,
+        attach_j: &'a [[[f64; BLOCK]; 4]],
+        failure: &'a [FailureBlock],
+        (position_m, orientation): (&'a [Vector3<f64>], &'a [UnitQuaternion<f64>]),
+    ) -> Self {
+        State {
+            n_bonds,
+            position_m,
+            orientation,
+            attach_j,
+            failure,
+        }
+    }
 }
 
 /// Where a bond's loads go, and where its intact flag lives.
