@@ -17,6 +17,24 @@
 //!   of K itself; K is symmetric up to the co-rotational and frictional terms, so S is a
 //!   close preconditioner.
 //!
+//!   Except at the platen contacts ([`FROZEN_CONTACT_LIMIT`]): there the preconditioner
+//!   takes each contact block without the coupling of its tangential loads to the overlap
+//!   (the Coulomb limit mu F_n of a sliding contact, the Mindlin stiffness S_t of a
+//!   sticking one, both growing with the overlap), the contact's tangent at a frozen
+//!   friction limit, which is symmetric (`contact_block`). The symmetric part halves that
+//!   one-sided coupling into both triangles; S^-1 K = I + S^-1 (K - K^T) / 2 then has
+//!   eigenvalues off 1 in proportion to mu S_n over the lateral stiffness of the contact
+//!   particle, and the more platen contacts slide as the block is compressed, the more
+//!   GMRES iterations a solve takes. With P the matrix without the coupling C,
+//!   P^-1 K = I + P^-1 C, and (P^-1 C)^2 involves only the overlap changes that tangential
+//!   loads at the contacts cause under P, which are small: its eigenvalues stay near 1.
+//!   Measured on `diamond_block_8` (4,501 particles, `tests/quasi_static_large.rs`, the
+//!   ramp 0 -> 0.5 mm in 250 steps of 2 um, one thread, loaded machine): 4,461 GMRES
+//!   iterations in all with S, growing from 8-10 per solve at 0.12-0.2 mm to 36-39 at
+//!   0.48-0.5 mm; with the frozen limit 1,177, 3-4 per solve from 0.12 mm to 0.5 mm; the
+//!   same Newton iterations but 3 (327 against 330) and the same reaction forces to the 7
+//!   digits printed at every step.
+//!
 //!   The LDL^T is factorised and applied in single precision ([`SINGLE_PRECISION_FACTOR`];
 //!   GMRES, K and the residuals in double). It is the expensive part (11,404 particles,
 //!   loaded machine, in double: 1.6-2.8 s, against 0.2-0.3 s for the assembly of a tangent
@@ -88,6 +106,9 @@ pub struct BlockLu {
     col_start: Vec<usize>,
     /// Block values, row-major 6x6, without regularisation.
     blocks: Vec<[f64; 36]>,
+    /// Per block row: the part of its diagonal block from the one-particle laws (the
+    /// platen contacts, `add_single`), for the preconditioner ([`contact_block`]).
+    single_blocks: Vec<[f64; 36]>,
     pinned: Vec<bool>,
     /// Mean translational diagonal stiffness of the last factorised tangent (N/m), 0 before.
     translational_stiffness_n_m: f64,
@@ -136,6 +157,8 @@ pub struct BlockLu {
     stats: SolverStats,
     /// A method chosen by the caller instead of by size (tests, benchmarks).
     method_override: Option<Method>,
+    /// [`FROZEN_CONTACT_LIMIT`] (tests set it).
+    frozen_contact_limit: bool,
     /// The ordering of the LDL^T ([`ORDERING`]).
     ordering: Ordering,
     /// Block positions (m) for the nested dissection (`set_positions`).
@@ -231,6 +254,10 @@ pub const CHECK_TOLERANCE: f64 = 1e-2;
 /// 0.09 s, numeric factorisation 0.6-1.1 s against 1.35-1.85 s, 35.6 s against 58.6 s for
 /// the 14 steps.
 pub const SINGLE_PRECISION_FACTOR: bool = true;
+/// Whether the preconditioner takes the platen contacts' blocks without the coupling of
+/// their tangential loads to the overlap ([`contact_block`]) instead of their symmetric
+/// part (module docs).
+pub const FROZEN_CONTACT_LIMIT: bool = true;
 /// GMRES iterations with a stale LDL^T before it is refactorised (module docs; the Krylov
 /// basis of 68,424 unknowns then takes 44 MB).
 pub const ITERATIVE_MAX_ITERS: usize = 40;
@@ -262,6 +289,7 @@ impl Default for BlockLu {
             rank: Vec::new(),
             col_start: Vec::new(),
             blocks: Vec::new(),
+            single_blocks: Vec::new(),
             pinned: Vec::new(),
             translational_stiffness_n_m: 0.0,
             col_ptr: Vec::new(),
@@ -292,6 +320,7 @@ impl Default for BlockLu {
             gmres: Gmres::default(),
             stats: SolverStats::default(),
             method_override: None,
+            frozen_contact_limit: FROZEN_CONTACT_LIMIT,
             ordering: ORDERING,
             positions: Vec::new(),
             tolerance: ITERATIVE_TOLERANCE,
@@ -388,6 +417,8 @@ impl BlockLu {
         }
         self.blocks.clear();
         self.blocks.resize(self.keys.len(), [0.0; 36]);
+        self.single_blocks.clear();
+        self.single_blocks.resize(n_blocks, [0.0; 36]);
         self.pinned.clear();
         self.pinned.resize(n_blocks, false);
     }
@@ -422,9 +453,16 @@ impl BlockLu {
         }
     }
 
-    /// Adds -jac of a one-particle law.
+    /// Adds -jac of a one-particle law (a platen contact: its block also goes into the
+    /// preconditioner as [`contact_block`] makes it).
     pub fn add_single(&mut self, k: usize, jac: &[[f64; 6]; 6]) {
         self.add_block(k, k, jac, 0, 0);
+        let blk = &mut self.single_blocks[k];
+        for a in 0..6 {
+            for b in 0..6 {
+                blk[6 * a + b] -= jac[a][b];
+            }
+        }
     }
 
     /// The positions (m) of the blocks' particles, for the ordering of the next symbolic
@@ -527,7 +565,9 @@ impl BlockLu {
         self.ldlt_valid
     }
 
-    /// S = (K + K^T) / 2 (lower triangle, regularised as K) from the values of K.
+    /// The preconditioner's symmetric matrix (lower triangle, regularised as K) from the
+    /// values of K: S = (K + K^T) / 2, except that the part of a diagonal block from the
+    /// platen contacts enters as [`contact_block`] makes it (module docs).
     fn fill_symmetric_part(&mut self) {
         // Entry (a, b) of block k of K with the regularisation (CSC layout of `factor`).
         let kv = |k: usize, a: usize, b: usize| {
@@ -546,8 +586,15 @@ impl BlockLu {
                     // The block (cb, rb) exists: the pattern is symmetric (`set_pattern`).
                     let kt = self.index[&(cb as u32, rb as u32)];
                     let a0 = if rb == cb { b } else { 0 };
+                    // A pinned block row has no platen contact values in K (`factor`).
+                    let contact = (rb == cb && !self.pinned[cb] && self.frozen_contact_limit)
+                        .then(|| &self.single_blocks[cb]);
                     for a in a0..6 {
-                        self.sym_values[pos] = 0.5 * (kv(k, a, b) + kv(kt, b, a));
+                        let mut v = 0.5 * (kv(k, a, b) + kv(kt, b, a));
+                        if let Some(c) = contact {
+                            v += contact_block(c, a, b) - 0.5 * (c[6 * a + b] + c[6 * b + a]);
+                        }
+                        self.sym_values[pos] = v;
                         pos += 1;
                     }
                 }
@@ -911,6 +958,24 @@ pub fn diagonal_scales<'a>(
     )
 }
 
+/// Entry (a, b) = (b, a) of the preconditioner's symmetric matrix for a platen contact's
+/// diagonal block `c` (row-major 6x6, K = -d(residual)/d(unknowns), the contacts of both
+/// platens summed): of c_ab and c_ba the one of smaller magnitude. Such a block is
+/// symmetric but for one coupling: the tangential force and torque rows depend on the
+/// overlap (the z column) through the Coulomb limit mu F_n of a sliding contact and the
+/// Mindlin stiffness S_t of a sticking one, while the Hertz force row has nothing off its
+/// diagonal (F_n depends on the overlap only). So this is the block without that coupling:
+/// the contact's tangent at a frozen friction limit and tangential stiffness, symmetric
+/// (module docs, [`FROZEN_CONTACT_LIMIT`]).
+fn contact_block(c: &[f64; 36], a: usize, b: usize) -> f64 {
+    let (ab, ba) = (c[6 * a + b], c[6 * b + a]);
+    if ab.abs() <= ba.abs() {
+        ab
+    } else {
+        ba
+    }
+}
+
 /// The numeric LDL^T (faer, sequential, no regularisation) of the lower triangle `values`
 /// of pattern `sym` into `out` (resized to the symbolic factor's length), in the precision
 /// of `T` (f64, or f32 for the single-precision preconditioner). False if faer reports a
@@ -1078,6 +1143,66 @@ mod tests {
         println!("residual LU {res_lu:.2e}, iterative {res_it:.2e} ({} iterations); solutions differ by {diff:.2e}", s.iterative_iterations);
         assert!(res_lu < 1e-9 && res_it < 1e-9);
         assert!(diff < 1e-7);
+    }
+
+    /// The platen contacts enter the preconditioner without the coupling of their
+    /// tangential loads to the overlap (`contact_block`). One free particle (SPEC radius
+    /// 2 mm) between the platens pressed 20 um together, at a trial increment that centres
+    /// it (overlap 10 um at each platen) and moves its contact points by up to 1.2 um
+    /// across them: both contacts stick (the Coulomb limit is reached at a tangential
+    /// displacement mu F_n / S_t = mu E* delta / (6 G*) = 0.3 x 1.20e9 x 10 um /
+    /// (6 x 2.47e8) = 2.4 um). The tangent K is the sum of the two contact blocks; K - P = C
+    /// has entries only in the z column (the tangential force and torque rows' dependence
+    /// on the overlap through S_t), none in row z, and P couples z to nothing. So
+    /// (P^-1 C)^2 = (e_z . P^-1 c) P^-1 C = 0: the minimal polynomial of P^-1 K = I + P^-1 C
+    /// is (lambda - 1)^2 and GMRES solves K x = r in 2 iterations (to 1e-10, with the
+    /// LDL^T in double precision). With the symmetric part S = P + (C + C^T) / 2 instead,
+    /// S^-1 K = I + S^-1 (C - C^T) / 2 has a rank-2 part away from the identity: 3
+    /// iterations. Catches the coupling kept in the preconditioner (halved, as in S, or
+    /// whole in both triangles: the larger of the two entries taken) and a contact block
+    /// left out of the preconditioner.
+    #[test]
+    fn frozen_contact_limit_preconditions_a_contact_block_exactly_in_two_iterations() {
+        use crate::structure::Structure;
+        use nalgebra::Vector3;
+        let params = Params::default();
+        let s = Structure {
+            name: "one particle between the platens".into(),
+            centres_m: vec![Vector3::zeros()],
+            radii_m: vec![2.0e-3],
+            bonds: Some(Vec::new()),
+            default_contact_radius_m: 2.15e-3,
+        };
+        let mut iterations = [0; 2];
+        for (k, frozen) in [true, false].into_iter().enumerate() {
+            let mut w = World::new(&params, &s).unwrap();
+            w.take_warnings();
+            let layout = w.layout();
+            let c = w.committed();
+            // dx (m), theta (rad): top contact point moved by (1.0, -0.6) um, bottom by
+            // (0.2, -0.2) um.
+            let du = [0.6e-6, -0.4e-6, -9e-6, 0.1e-3, 0.2e-3, 0.1e-3];
+            w.set_trial(&layout, &c, &du, 20e-6, 1.0);
+            let mut e = super::super::Eval::default();
+            let mut it = BlockLu::default();
+            it.set_method_override(Some(Method::SymmetricPreconditioned));
+            it.frozen_contact_limit = frozen;
+            w.evaluate(&layout, &c, &du, 1.0, &mut e, Some(&mut it));
+            assert!(!e.pinned[0]);
+            let asym = asymmetry(&it);
+            assert!(asym > 1e-3, "{asym:.2e}");
+            it.tolerance = 1e-10;
+            let mut report = QuasiStaticReport::default();
+            assert!(it.factor(&mut report));
+            assert!(it.refactor_ldlt(&mut report, true) && !it.single);
+            let mut x = e.r.clone();
+            assert!(it.solve(&mut x, &mut report));
+            iterations[k] = it.stats().iterative_iterations;
+            let res = relative_residual(&it, &x, &e.r);
+            println!("frozen {frozen}: ||K - K^T|| / ||K|| = {asym:.2e}, {} GMRES iterations, residual {res:.1e}", iterations[k]);
+            assert!(res <= 1e-10, "{res:.1e}");
+        }
+        assert_eq!(iterations, [2, 3]);
     }
 
     /// A kept LDL^T preconditions a later tangent: `factor` with the cube's tangent at
