@@ -33,7 +33,10 @@
 //!   iterations in all with S, growing from 8-10 per solve at 0.12-0.2 mm to 36-39 at
 //!   0.48-0.5 mm; with the frozen limit 1,177, 3-4 per solve from 0.12 mm to 0.5 mm; the
 //!   same Newton iterations but 3 (327 against 330) and the same reaction forces to the 7
-//!   digits printed at every step.
+//!   digits printed at every step. Through the FMU on `diamond_block_11` (11,404
+//!   particles, `python/benchmarks/quasi_static_large.py --qs-steps 500`, load average
+//!   8-9): the whole ramp 0 -> 1 mm in 500 steps with no GMRES solve short of its
+//!   tolerance (24 in the first 200 steps with S), 12 LDL^T factorisations, 129 s of CPU.
 //!
 //!   The LDL^T is factorised and applied in single precision ([`SINGLE_PRECISION_FACTOR`];
 //!   GMRES, K and the residuals in double). It is the expensive part (11,404 particles,
