@@ -96,9 +96,10 @@ impl KernelPath {
 /// (`World`'s force reset: the external loads and gravity).
 #[derive(Debug, Clone, Copy)]
 pub struct ForceBase<'a> {
-    /// External force per particle (N).
+    /// External force per particle (N); with `external_torque_n_m`, both empty when every
+    /// external load is +0.0 in every component (the reset then reads only the masses).
     pub external_force_n: &'a [Vector3<f64>],
-    /// External torque per particle (N m).
+    /// External torque per particle (N m); empty with `external_force_n`.
     pub external_torque_n_m: &'a [Vector3<f64>],
     /// Mass per particle (kg).
     pub mass_kg: &'a [f64],
@@ -118,9 +119,19 @@ impl ForceBase<'_> {
     ) {
         let g = self.gravity_m_s2;
         let to = from + force_n.len();
+        let m = &self.mass_kg[from..to];
+        if self.external_force_n.is_empty() && self.external_torque_n_m.is_empty() {
+            // No external loads: the same operations on the loads' +0.0 (the same bits),
+            // without streaming the two arrays of zeros.
+            let accumulators = force_n.iter_mut().zip(torque_n_m.iter_mut());
+            for ((f, t), m) in accumulators.zip(m) {
+                *f = Vector3::zeros() - Vector3::z() * (g * m);
+                *t = Vector3::zeros();
+            }
+            return;
+        }
         let fe = &self.external_force_n[from..to];
         let te = &self.external_torque_n_m[from..to];
-        let m = &self.mass_kg[from..to];
         for k in 0..force_n.len() {
             force_n[k] = fe[k] - Vector3::z() * (g * m[k]);
             torque_n_m[k] = te[k];
@@ -1118,13 +1129,16 @@ fn lane_loads<const N: usize>(
     state: &State,
     exact: MaskX<N>,
 ) -> (bond::DeformationL<F64x<N>>, LoadsL<F64x<N>>, MaskX<N>) {
-    // Gather the particle states of both ends.
+    // Gather the particle states of both ends. Both arrays cut to their common length:
+    // one bounds check per end then covers both loads.
+    let n = state.position_m.len().min(state.orientation.len());
+    let (position_m, orientation) = (&state.position_m[..n], &state.orientation[..n]);
     let mut x = [[[0.0; N]; 3]; 2];
     let mut q = [[[0.0; N]; 4]; 2];
     for k in 0..N {
         for (end, idx) in [blk.i[off + k], blk.j[off + k]].into_iter().enumerate() {
-            let p = &state.position_m[idx as usize];
-            let o = state.orientation[idx as usize].quaternion();
+            let p = &position_m[idx as usize];
+            let o = orientation[idx as usize].quaternion();
             x[end][0][k] = p.x;
             x[end][1][k] = p.y;
             x[end][2][k] = p.z;

@@ -64,6 +64,10 @@ pub struct Particles {
     /// move them with the platens and to sum the reactions); derived.
     #[serde(skip)]
     pub(super) held: Vec<u32>,
+    /// Every external force and torque is +0.0 in every component (the force reset then
+    /// skips them); derived, see [`Self::refresh_motion_factors`].
+    #[serde(skip)]
+    pub(super) no_external_loads: bool,
 }
 
 /// Particles per parallel work item of the integrator; below twice this it runs on one
@@ -325,6 +329,7 @@ impl Particles {
             inv_inertia_per_kg_m2: Vec::new(),
             mobility: Vec::new(),
             held: Vec::new(),
+            no_external_loads: false,
         };
         particles.refresh_motion_factors();
         particles
@@ -341,10 +346,14 @@ impl Particles {
     }
 
     /// Recomputes the integrator's per-particle factors from the masses, inertias and
-    /// constraints: 1/m, 1/I, the mobility (1 free, 0 held) and the list of held particles.
-    /// Call after changing any of them; [`super::World`] does so at the start of every
-    /// `advance` and before every force evaluation outside it.
+    /// constraints: 1/m, 1/I, the mobility (1 free, 0 held) and the list of held particles,
+    /// and whether there are external loads. Call after changing any of them;
+    /// [`super::World`] does so at the start of every `advance` and before every force
+    /// evaluation outside it.
     pub fn refresh_motion_factors(&mut self) {
+        let zero = |v: &Vector3<f64>| v.iter().all(|c| c.to_bits() == 0);
+        self.no_external_loads =
+            self.external_force_n.iter().all(zero) && self.external_torque_n_m.iter().all(zero);
         let free = |c: &Constraint| *c == Constraint::Free;
         self.inv_mass_per_kg = (self.mass_kg.iter().zip(&self.constraint))
             .map(|(m, c)| if free(c) { 1.0 / m } else { 0.0 })

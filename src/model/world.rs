@@ -776,9 +776,13 @@ impl World {
     /// same bits for any thread count).
     fn bond_forces(&mut self) {
         let p = &mut self.particles;
+        // Without external loads (the flag is refreshed with the motion factors before
+        // every run of steps) the reset reads the masses only.
+        let none: &[Vector3<f64>] = &[];
+        let loaded = !p.no_external_loads;
         let base = ForceBase {
-            external_force_n: &p.external_force_n,
-            external_torque_n_m: &p.external_torque_n_m,
+            external_force_n: if loaded { &p.external_force_n } else { none },
+            external_torque_n_m: if loaded { &p.external_torque_n_m } else { none },
             mass_kg: &p.mass_kg,
             gravity_m_s2: self.params.gravity_m_s2,
         };
@@ -869,6 +873,7 @@ impl World {
         let reach2 = &self.neighbors.touch_reach2_m2;
         let pairs = &self.neighbors.pairs;
         let warn = !self.overlap_warned;
+        let x = &p.position_m[..];
         // A chunk's touching pairs and the first of them (pair index) beyond the Hertz range.
         let work = |start: usize,
                     history: &mut [Vector3<f64>],
@@ -876,14 +881,19 @@ impl World {
                     out: &mut [PairForce]|
          -> (usize, Option<usize>) {
             let (mut count, mut large) = (0, None);
-            for k in 0..history.len() {
-                let (hist, out) = (&mut history[k], &mut out[k]);
-                let (i, j) = pairs[start + k];
+            let end = start + history.len();
+            // Zipped iterators over the chunk's pairs: no bounds check but the two
+            // positions' (the common case, a neighbour that does not touch, is the
+            // squared-distance test and the history test alone).
+            let items = (pairs[start..end].iter().zip(&reach2[start..end]))
+                .zip(history.iter_mut().zip(touching.iter_mut()))
+                .zip(out.iter_mut());
+            for (k, (((&(i, j), &reach2_m2), (hist, touching)), out)) in items.enumerate() {
                 let (i, j) = (i as usize, j as usize);
                 // The squared-distance rejection of `particle_contact` (the same square, kept
                 // per pair), inlined here for the common case of a neighbour that does not
                 // touch.
-                let apart = (p.position_m[j] - p.position_m[i]).norm_squared() > reach2[start + k];
+                let apart = (x[j] - x[i]).norm_squared() > reach2_m2;
                 let contact = if apart {
                     None
                 } else {
@@ -894,14 +904,14 @@ impl World {
                     if *hist != Vector3::zeros() {
                         *hist = Vector3::zeros();
                     }
-                    touching[k] = false;
+                    *touching = false;
                     continue;
                 };
                 let (n, ri, rj) = (c.normal, c.radius_i_m, c.radius_j_m);
                 let f = c
                     .pair
                     .evaluate(c.overlap_m, &n, &c.v_rel_m_s, &c.w_rel_rad_s, hist, h);
-                touching[k] = true;
+                *touching = true;
                 count += 1;
                 if warn
                     && large.is_none()
