@@ -881,19 +881,20 @@ impl World {
                     out: &mut [PairForce]|
          -> (usize, Option<usize>) {
             let (mut count, mut large) = (0, None);
-            let end = start + history.len();
-            // Zipped iterators over the chunk's pairs: no bounds check but the two
-            // positions' (the common case, a neighbour that does not touch, is the
-            // squared-distance test and the history test alone).
-            let items = (pairs[start..end].iter().zip(&reach2[start..end]))
-                .zip(history.iter_mut().zip(touching.iter_mut()))
-                .zip(out.iter_mut());
-            for (k, (((&(i, j), &reach2_m2), (hist, touching)), out)) in items.enumerate() {
+            // The chunk's slices cut to one length: indexed by k without bounds checks
+            // (the common case, a neighbour that does not touch, is the squared-distance
+            // test and the history test alone).
+            let len = history.len();
+            let (pairs, reach2) = (&pairs[start..start + len], &reach2[start..start + len]);
+            let (touching, out) = (&mut touching[..len], &mut out[..len]);
+            for k in 0..len {
+                let (i, j) = pairs[k];
+                let (hist, out) = (&mut history[k], &mut out[k]);
                 let (i, j) = (i as usize, j as usize);
                 // The squared-distance rejection of `particle_contact` (the same square, kept
                 // per pair), inlined here for the common case of a neighbour that does not
                 // touch.
-                let apart = (x[j] - x[i]).norm_squared() > reach2_m2;
+                let apart = (x[j] - x[i]).norm_squared() > reach2[k];
                 let contact = if apart {
                     None
                 } else {
@@ -904,14 +905,14 @@ impl World {
                     if *hist != Vector3::zeros() {
                         *hist = Vector3::zeros();
                     }
-                    *touching = false;
+                    touching[k] = false;
                     continue;
                 };
                 let (n, ri, rj) = (c.normal, c.radius_i_m, c.radius_j_m);
                 let f = c
                     .pair
                     .evaluate(c.overlap_m, &n, &c.v_rel_m_s, &c.w_rel_rad_s, hist, h);
-                *touching = true;
+                touching[k] = true;
                 count += 1;
                 if warn
                     && large.is_none()
