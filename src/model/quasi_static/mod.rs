@@ -76,7 +76,19 @@
 //! the pairs before the tangent is refactorised. The predictor extrapolates the last
 //! [`PREDICTOR_POINTS`] converged increments by the Lagrange polynomial in the platen
 //! displacement (quadratic; higher degrees amplify the round-off of the converged states
-//! and were slower on the cube and spherical_random). The increments it extrapolates carry
+//! and were slower on the cube and spherical_random). It extrapolates estimates of the
+//! equilibria, not the committed states themselves: an increment that converges at its
+//! first evaluation has had its correction solved for the energy check (with the kept
+//! factorisation and the secant pairs, then not applied: the criterion holds without it),
+//! and the committed state plus that correction is its estimate (`Cache::correction`; with
+//! the block LU only, whose solve is exact). Extrapolating the committed states carried
+//! their residuals, up to the tolerance, with the Lagrange weights (3, -3, 1) into the
+//! prediction: on the cube the residual at the predictor stayed at 0.2 to 3 times the
+//! tolerance late in the ramp, in a cycle of five calls, and about half of the calls needed
+//! a second evaluation (500 calls to 1 mm: residual evaluations 1026 -> 932 on the cube,
+//! 1113 -> 1107 on spherical_random, factorisations 9 -> 8 and 15 -> 10; a cubic
+//! predictor with the corrections: 862 and 999 evaluations, but 20 factorisations on the
+//! sphere, more instructions in all). The increments it extrapolates carry
 //! no part along a free rotation (see "Singular cases"): such a part is not driven by any
 //! load, Newton does not remove it (no stiffness), so an extrapolation would repeat it in
 //! every increment and let it grow along the run.
@@ -316,6 +328,12 @@ pub struct Cache {
     /// The last converged increments, the latest first: per free particle (dx, theta), and
     /// the platen increment (m) of each (for the predictor, at most [`PREDICTOR_POINTS`]).
     increments: std::collections::VecDeque<(Vec<f64>, f64)>,
+    /// The Newton correction computed at the committed state and not applied (empty when
+    /// there is none): the solve of the energy check when the last increment converged at
+    /// its first evaluation. The committed state plus it is the predictor's estimate of
+    /// that equilibrium, and `increments` are of those estimates (module docs, "Newton
+    /// strategy").
+    correction: Vec<f64>,
     last_free: Vec<usize>,
     /// Secant pairs correcting the kept factorisation (module `secant`).
     secant: secant::Secant,
@@ -333,6 +351,14 @@ pub struct Cache {
 }
 
 impl Cache {
+    /// Forgets the path the predictor extrapolates and the secant pairs (the kept
+    /// factorisation stays).
+    fn forget_path(&mut self) {
+        self.increments.clear();
+        self.correction.clear();
+        self.secant.clear();
+    }
+
     /// Whether a factorisation of `n` unknowns is kept.
     fn is_factored(&self, n: usize) -> bool {
         if self.small_active {
@@ -458,6 +484,10 @@ struct Eval {
     /// strength (the bond kernel's output).
     bond_actions: Vec<[f64; 9]>,
     bond_failing: Vec<bool>,
+    /// The free rotations at this evaluation's state and whether they have been found
+    /// ([`World::find_free_rotations`]; every evaluation resets the flag).
+    free_rotations: Vec<FreeRotation>,
+    free_rotations_found: bool,
 }
 
 /// Degrees-of-freedom layout of one call.
@@ -583,6 +613,7 @@ impl World {
             // The solves of the bisection all start from the call's state: the last one,
             // scaled, is the predictor (not a path of several increments).
             cache.increments.truncate(1);
+            cache.correction.clear();
             let u = u0 + mid * (displacement_m - u0);
             if self.solve_to(cache, layout, u0, u, mid * duration_s, &mut report)? {
                 hi = mid;
@@ -608,8 +639,7 @@ impl World {
     /// (as after a cut; the kept factorisation stays): the next call starts Newton from
     /// the committed state. For tests and diagnostics.
     pub fn forget_quasi_static_path(&mut self) {
-        self.quasi_static.increments.clear();
-        self.quasi_static.secant.clear();
+        self.quasi_static.forget_path();
     }
 
     /// The residual and consistent tangent at the committed state plus the trial
@@ -762,7 +792,9 @@ impl World {
     }
 
     /// Equilibrium path from the committed state at `u_from` to `u_to` with automatic
-    /// sub-increments; returns whether the end state has a bond past its strength.
+    /// sub-increments; returns whether the end state has a bond past its strength. Its
+    /// evaluation and committed-state buffers are the cache's, kept across calls for their
+    /// allocations (every use overwrites them in full).
     fn solve_to(
         &mut self,
         cache: &mut Cache,
@@ -774,33 +806,11 @@ impl World {
     ) -> Result<bool, ModelError> {
         let mut eval = std::mem::take(&mut cache.eval);
         let mut kept = cache.committed.take();
-        let result = self.solve_to_with(
-            cache, layout, u_from, u_to, duration_s, report, &mut eval, &mut kept,
-        );
-        cache.eval = eval;
-        cache.committed = kept;
-        result
-    }
-
-    /// [`Self::solve_to`] with the evaluation buffers `eval` and the committed-state
-    /// buffers `kept` (both kept in the cache across calls).
-    #[allow(clippy::too_many_arguments)]
-    fn solve_to_with(
-        &mut self,
-        cache: &mut Cache,
-        layout: &Layout,
-        u_from: f64,
-        u_to: f64,
-        duration_s: f64,
-        report: &mut QuasiStaticReport,
-        eval: &mut Eval,
-        kept: &mut Option<Committed>,
-    ) -> Result<bool, ModelError> {
         let total = u_to - u_from;
         let mut done = 0.0f64; // fraction of the increment reached
         let mut step = 1.0f64; // fraction of the increment tried next
         let mut cuts = 0u32;
-        loop {
+        let result = loop {
             let target = (done + step).min(1.0);
             let u_target = if target >= 1.0 {
                 u_to
@@ -814,17 +824,17 @@ impl World {
                 1.0
             };
             let c = self.committed_reusing(kept.take());
-            let attempt = self.newton(cache, layout, &c, u_target, h_s, eval, report);
+            let attempt = self.newton(cache, layout, &c, u_target, h_s, &mut eval, report);
             let c = kept.insert(c);
             match attempt {
                 Attempt::Converged => {
-                    self.strip_free_rotations(cache, layout, eval, u_target - c.u_m);
-                    self.commit(layout, eval, u_target);
+                    self.strip_free_rotations(cache, layout, &mut eval, u_target - c.u_m);
+                    self.commit(layout, &eval, u_target);
                     report.sub_increments += 1;
                     report.residual_n = eval.norm_n;
                     done = target;
                     if done >= 1.0 {
-                        return Ok(eval.failing);
+                        break Ok(eval.failing);
                     }
                     cuts = 0;
                     step = (2.0 * step).min(1.0 - done);
@@ -840,7 +850,7 @@ impl World {
                     self.zero_velocities();
                     cuts += 1;
                     if cuts > MAX_CUTS {
-                        return Err(ModelError::QuasiStaticNotConverged {
+                        break Err(ModelError::QuasiStaticNotConverged {
                             from_m: u_from,
                             displacement_m: u_to,
                             reached_m: c.u_m,
@@ -851,11 +861,13 @@ impl World {
                     }
                     step *= 0.5;
                     // The extrapolation may be what failed: predict nothing after a cut.
-                    cache.increments.clear();
-                    cache.secant.clear();
+                    cache.forget_path();
                 }
             }
-        }
+        };
+        cache.eval = eval;
+        cache.committed = kept;
+        result
     }
 
     /// The rotations that no stiffness resists at the equilibrium just found (module docs,
@@ -879,8 +891,10 @@ impl World {
             }
         }
         let (top_z, bottom_z) = (self.platens.top_z_m(), self.platens.bottom_z_m);
+        // Per component (numbered in the order of its first free particle): its platen
+        // contact points.
         let mut slot = vec![u32::MAX; n_p];
-        let mut found: Vec<(FreeRotation, Vec<Vector3<f64>>)> = Vec::new();
+        let mut found: Vec<Vec<Vector3<f64>>> = Vec::new();
         for (k, &i) in layout.free.iter().enumerate() {
             let r = groups.root(i);
             if e.pinned[k] || held[r] {
@@ -888,15 +902,9 @@ impl World {
             }
             if slot[r] == u32::MAX {
                 slot[r] = found.len() as u32;
-                let empty = FreeRotation {
-                    members: Vec::new(),
-                    point: Vector3::zeros(),
-                    axes: Vec::new(),
-                };
-                found.push((empty, Vec::new()));
+                found.push(Vec::new());
             }
-            let (mode, anchors) = &mut found[slot[r] as usize];
-            mode.members.push(k);
+            let anchors = &mut found[slot[r] as usize];
             // The particle's point at each platen contact where `evaluate` measures the
             // tangential displacement and applies the force: centre - n r (n from the
             // platen to the particle); the overlap test is `evaluate`'s.
@@ -910,19 +918,19 @@ impl World {
         }
         let r_max = layout.radius_m.iter().cloned().fold(0.0, f64::max);
         let tolerance_m = FREE_ROTATION_LINE_TOLERANCE * r_max;
-        let mut out = Vec::new();
-        for (mut mode, anchors) in found {
+        let mut modes: Vec<Option<FreeRotation>> = Vec::with_capacity(found.len());
+        for anchors in &found {
             // A component without contact points is floating (its lowest particle pinned).
             let Some(&p0) = anchors.first() else {
+                modes.push(None);
                 continue;
             };
             let (far, d) = anchors
                 .iter()
                 .map(|q| (*q, (q - p0).norm()))
                 .fold((p0, 0.0), |a, b| if b.1 > a.1 { b } else { a });
-            mode.point = p0;
-            if d <= tolerance_m {
-                mode.axes = vec![Vector3::x(), Vector3::y(), Vector3::z()];
+            let axes = if d <= tolerance_m {
+                vec![Vector3::x(), Vector3::y(), Vector3::z()]
             } else {
                 let a = (far - p0) / d;
                 let on_line = anchors.iter().all(|q| {
@@ -930,13 +938,40 @@ impl World {
                     (v - a * a.dot(&v)).norm() <= tolerance_m
                 });
                 if !on_line {
+                    modes.push(None);
                     continue;
                 }
-                mode.axes = vec![a];
-            }
-            out.push(mode);
+                vec![a]
+            };
+            modes.push(Some(FreeRotation {
+                members: Vec::new(),
+                point: p0,
+                axes,
+            }));
         }
-        out
+        // The members, only of the components that have a free rotation.
+        if modes.iter().all(Option::is_none) {
+            return Vec::new();
+        }
+        for (k, &i) in layout.free.iter().enumerate() {
+            let r = groups.root(i);
+            if e.pinned[k] || held[r] {
+                continue;
+            }
+            if let Some(mode) = &mut modes[slot[r] as usize] {
+                mode.members.push(k);
+            }
+        }
+        modes.into_iter().flatten().collect()
+    }
+
+    /// [`Self::free_rotations`] at the state of the evaluation `e` (the world holds it),
+    /// into `e.free_rotations`; found once per evaluation.
+    fn find_free_rotations(&self, layout: &Layout, e: &mut Eval) {
+        if !e.free_rotations_found {
+            e.free_rotations = self.free_rotations(layout, e);
+            e.free_rotations_found = true;
+        }
     }
 
     /// Removes from the predictor's latest converged increment (the one `converged_at` has
@@ -956,11 +991,11 @@ impl World {
         if du_platen == 0.0 || cache.last_free != layout.free {
             return;
         }
-        let modes = self.free_rotations(layout, e);
+        self.find_free_rotations(layout, e);
         let Some((du, _)) = cache.increments.front_mut() else {
             return;
         };
-        self.remove_free_rotations(&modes, layout, du);
+        self.remove_free_rotations(&e.free_rotations, layout, du);
     }
 
     /// Removes from `du` (6 per free particle: dx (m), theta (rad)) its part along the rigid
@@ -1059,6 +1094,12 @@ impl World {
         du.resize(n, 0.0);
         if cache.last_free == layout.free {
             predict(&cache.increments, n, du_platen, du);
+            // From the committed state's estimate of its equilibrium (`Cache::correction`).
+            if cache.correction.len() == n {
+                for (d, s) in du.iter_mut().zip(&cache.correction) {
+                    *d += s;
+                }
+            }
         } else {
             du.fill(0.0);
             cache.secant.clear();
@@ -1129,7 +1170,7 @@ impl World {
             let small = e.norm_n <= tol_r;
             if small && (last_energy <= tol_e || e.norm_n <= 1e-3 * tol_r) {
                 report.residual_evaluations += evals.get();
-                return converged_at(cache, layout, du, du_platen);
+                return converged_at(cache, layout, du, du_platen, None);
             }
             // Fail fast: a non-finite residual, or no progress over the last
             // STAGNATION_ITERATIONS iterations (module docs, "Newton strategy").
@@ -1186,15 +1227,18 @@ impl World {
                 }
                 // No part along the free rotations of the current iterate (the world holds
                 // it, `e` its evaluation; module docs, "Singular cases").
-                let modes = self.free_rotations(layout, e);
-                self.remove_free_rotations(&modes, layout, step);
+                self.find_free_rotations(layout, e);
+                self.remove_free_rotations(&e.free_rotations, layout, step);
                 let energy = step.iter().zip(&e.r).map(|(a, b)| a * b).sum::<f64>().abs();
                 if small && energy <= tol_e {
                     // The residual is within tolerance and the correction it asks for has
                     // negligible energy: converged at the current iterate (the world holds
                     // it and `e` its evaluation).
                     report.residual_evaluations += evals.get();
-                    return converged_at(cache, layout, du, du_platen);
+                    // The correction is the exact solve of the kept factorisation only in
+                    // the block LU (the large-block method's check is a rough one).
+                    let correction = cache.small_active.then_some(&step[..]);
+                    return converged_at(cache, layout, du, du_platen, correction);
                 }
                 let norm_old = e.norm_n;
                 r_old.clone_from(&e.r);
@@ -1296,6 +1340,7 @@ impl World {
     ) {
         let n_p = self.particles.len();
         let n_free = layout.free.len();
+        e.free_rotations_found = false;
         self.update_neighbors(c);
         if let Some(lu) = lu.as_deref_mut() {
             let mut pairs: Vec<(u32, u32)> = Vec::new();
@@ -1704,11 +1749,21 @@ fn zero_pinned(pinned: &[bool], v: &mut [f64]) {
     }
 }
 
-/// Records a converged increment for the predictor.
-fn converged_at(cache: &mut Cache, layout: &Layout, du: &[f64], du_platen: f64) -> Attempt {
+/// Records a converged increment `du` for the predictor, with the Newton correction
+/// computed at the converged state and not applied, if there is one: the increment of the
+/// equilibrium estimates (`Cache::correction`) is du + correction - the committed state's
+/// correction.
+fn converged_at(
+    cache: &mut Cache,
+    layout: &Layout,
+    du: &[f64],
+    du_platen: f64,
+    correction: Option<&[f64]>,
+) -> Attempt {
     if du_platen != 0.0 {
         if cache.last_free != layout.free {
             cache.increments.clear();
+            cache.correction.clear();
             cache.last_free.clone_from(&layout.free);
         }
         let points = PREDICTOR_POINTS;
@@ -1723,7 +1778,21 @@ fn converged_at(cache: &mut Cache, layout: &Layout, du: &[f64], du_platen: f64) 
         };
         slot.clear();
         slot.extend_from_slice(du);
+        if cache.correction.len() == du.len() {
+            for (d, s) in slot.iter_mut().zip(&cache.correction) {
+                *d -= s;
+            }
+        }
+        if let Some(c) = correction {
+            for (d, s) in slot.iter_mut().zip(c) {
+                *d += s;
+            }
+        }
         cache.increments.push_front((slot, du_platen));
+    }
+    match correction {
+        Some(c) if du_platen != 0.0 => copy_into(&mut cache.correction, c),
+        _ => cache.correction.clear(),
     }
     Attempt::Converged
 }
