@@ -1093,13 +1093,7 @@ impl World {
         // displacement through those points (module docs, "Newton strategy").
         du.resize(n, 0.0);
         if cache.last_free == layout.free {
-            predict(&cache.increments, n, du_platen, du);
-            // From the committed state's estimate of its equilibrium (`Cache::correction`).
-            if cache.correction.len() == n {
-                for (d, s) in du.iter_mut().zip(&cache.correction) {
-                    *d += s;
-                }
-            }
+            predicted_increment(cache, n, du_platen, du);
         } else {
             du.fill(0.0);
             cache.secant.clear();
@@ -1797,6 +1791,19 @@ fn converged_at(
     Attempt::Converged
 }
 
+/// The predictor's increment `du` from the committed state for the platen increment
+/// `du_platen` (module docs, "Newton strategy"): the extrapolation of the equilibrium
+/// estimates ([`predict`] over `Cache::increments`) plus the committed state's correction
+/// (`Cache::correction`), which is the committed state's estimate of its equilibrium.
+fn predicted_increment(cache: &Cache, n: usize, du_platen: f64, du: &mut [f64]) {
+    predict(&cache.increments, n, du_platen, du);
+    if cache.correction.len() == n {
+        for (d, s) in du.iter_mut().zip(&cache.correction) {
+            *d += s;
+        }
+    }
+}
+
 /// Increments kept for the predictor: a polynomial of degree PREDICTOR_POINTS through the
 /// committed state and that many earlier converged states.
 pub const PREDICTOR_POINTS: usize = 2;
@@ -1865,6 +1872,58 @@ mod tests {
     use super::*;
     use crate::model::Params;
     use crate::structure::Structure;
+
+    /// The predictor extrapolates the equilibrium estimates (committed state + the
+    /// correction of its energy check), not the committed states: on a quadratic
+    /// equilibrium path E(u) = a u + b u^2 (one free particle, 6 unknowns), which the
+    /// quadratic predictor reproduces exactly, committed states off the path by their
+    /// corrections s_k (X_k = E(u_k) - s_k) give the prediction E(u_3) - X_2 from X_2.
+    /// Extrapolating the committed states instead (no correction kept) is off by
+    /// 3 s_2 - 3 s_1 + s_0-like terms; adding the correction with the wrong sign, or not
+    /// subtracting the previous one from a recorded increment, fails too.
+    #[test]
+    fn the_predictor_extrapolates_the_corrected_states() {
+        let layout = Layout {
+            free: vec![0],
+            index: vec![0],
+            radius_m: vec![2e-3],
+            bond_root: vec![0],
+            bond_size: vec![1],
+            constraint: vec![Constraint::Free],
+            intact: Vec::new(),
+        };
+        let a = [1.0, -2.0, 0.5, 3.0, 0.25, -1.0];
+        let b = [4.0, 1.0, -8.0, 2.0, -0.5, 16.0];
+        let path = |u: f64| -> Vec<f64> { (0..6).map(|k| a[k] * u + b[k] * u * u).collect() };
+        // Corrections at X_1 and X_2 (none at X_0 = E(0), the start).
+        let s1 = [1e-9, -2e-9, 3e-9, 0.0, 5e-10, -1e-9];
+        let s2 = [-3e-9, 1e-9, 2e-9, -4e-10, 0.0, 2e-9];
+        let h = 2e-6; // platen increment per call (m)
+        let x = |u: f64, s: &[f64; 6]| -> Vec<f64> {
+            path(u).iter().zip(s).map(|(e, s)| e - s).collect()
+        };
+        let (x0, x1, x2) = (vec![0.0; 6], x(h, &s1), x(2.0 * h, &s2));
+        let mut cache = Cache::default();
+        cache.last_free.clone_from(&layout.free);
+        let d1: Vec<f64> = x1.iter().zip(&x0).map(|(p, q)| p - q).collect();
+        let d2: Vec<f64> = x2.iter().zip(&x1).map(|(p, q)| p - q).collect();
+        converged_at(&mut cache, &layout, &d1, h, Some(&s1));
+        converged_at(&mut cache, &layout, &d2, h, Some(&s2));
+        let mut du = vec![0.0; 6];
+        predicted_increment(&cache, 6, h, &mut du);
+        let expect: Vec<f64> = path(3.0 * h).iter().zip(&x2).map(|(e, p)| e - p).collect();
+        for k in 0..6 {
+            assert!(
+                (du[k] - expect[k]).abs() <= 1e-12 * expect[k].abs().max(1e-6),
+                "unknown {k}: {} against {}",
+                du[k],
+                expect[k]
+            );
+        }
+        // An increment converged without a correction forgets it.
+        converged_at(&mut cache, &layout, &d2, h, None);
+        assert!(cache.correction.is_empty());
+    }
 
     /// A pinned particle (free, held by nothing: the singular-case rule) keeps its
     /// committed state, and a particle held by the top platen sits at its commanded place
