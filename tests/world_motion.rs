@@ -108,6 +108,13 @@ fn constant_force_and_torque_on_a_free_sphere() {
     let (axis, got) = q.axis_angle().unwrap();
     assert!((axis.z - 1.0).abs() < 1e-12, "axis {axis:?}");
     assert!((got - angle).abs() < 1e-9 * angle, "angle {got} vs {angle}");
+    // The observables' kinetic energy with both terms: m v^2 / 2 + I w^2 / 2, 1e-9
+    // relative (here 1.24e-16 J + 7.77e-21 J: the rotational term is 6e-5 of the sum, far
+    // above the tolerance). Catches a kinetic energy that drops, subtracts or mis-weights
+    // the rotational term (free fall above has no rotation).
+    let ke = 0.5 * mass() * v * v + 0.5 * inertia() * omega * omega;
+    let got_ke = w.observables().kinetic_energy_j;
+    assert!((got_ke - ke).abs() < 1e-9 * ke, "{got_ke} vs {ke}");
 }
 
 /// A sphere held by the top platen moves with it: after a ramp to u over D its centre is

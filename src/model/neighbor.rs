@@ -340,6 +340,200 @@ impl<'a> Moves<'a> {
 mod tests {
     use super::*;
 
+    /// A reproducible uniform number in [0, 1) (a linear congruential generator).
+    fn uniform(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        (*seed >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Every pair i < j closer than r_i + r_j + skin, by testing all of them.
+    fn brute_force(pos: &[Vector3<f64>], radii: &[f64], skin: f64) -> Vec<(u32, u32)> {
+        let mut pairs = Vec::new();
+        for i in 0..pos.len() {
+            for j in i + 1..pos.len() {
+                if (pos[j] - pos[i]).norm() < radii[i] + radii[j] + skin {
+                    pairs.push((i as u32, j as u32));
+                }
+            }
+        }
+        pairs
+    }
+
+    /// The list of the parallel build (n >= PARALLEL_PARTICLES) with three radii, in a dense
+    /// box (cells of 2 r_max + skin) and with a tenth of the particles scattered over 40 m
+    /// (the grid coarsened until it has no more than 8 n + 64 cells), against all pairs
+    /// tested (the serial build of a dense box is `matches_brute_force_and_keeps_history`).
+    /// Catches a cell smaller than the largest reach (pairs of large particles missed), a
+    /// cell index or a neighbour-cell range off by one, a grid that is not coarsened or is
+    /// clamped at the wrong end, pairs lost in the parallel merge.
+    #[test]
+    fn parallel_build_matches_brute_force_with_mixed_radii_and_scatter() {
+        let n = PARALLEL_PARTICLES + 404;
+        let radii: Vec<f64> = (0..n).map(|i| [1e-3, 2e-3, 3.5e-3][i % 3]).collect();
+        let skin = 0.4e-3;
+        for scattered in [false, true] {
+            let mut seed = 7u64;
+            let pos: Vec<Vector3<f64>> = (0..n)
+                .map(|i| {
+                    let u =
+                        Vector3::new(uniform(&mut seed), uniform(&mut seed), uniform(&mut seed));
+                    if scattered && i % 10 == 3 {
+                        (u - Vector3::repeat(0.5)) * 40.0
+                    } else {
+                        u * 0.08 - Vector3::new(0.02, 0.05, 0.1)
+                    }
+                })
+                .collect();
+            let mut nl = NeighborList::new(skin);
+            assert!(nl.update(&pos, &radii));
+            let want = brute_force(&pos, &radii, skin);
+            assert!(want.len() > n, "{} pairs", want.len());
+            assert_eq!(nl.pairs, want, "scattered: {scattered}");
+        }
+    }
+
+    /// Through a rebuild after every particle has moved, each pair that stays a candidate
+    /// keeps its own history (every old pair given a different one) and each new pair
+    /// starts from zero. Catches a merge of the two sorted lists that skips or misaligns
+    /// pairs, or carries a history to a pair that was not a candidate.
+    #[test]
+    fn each_remaining_pair_keeps_its_history_through_a_rebuild() {
+        let mut seed = 99u64;
+        let mut pos: Vec<Vector3<f64>> = (0..300)
+            .map(|_| {
+                Vector3::new(uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)) * 0.05
+            })
+            .collect();
+        let radii = vec![2e-3; pos.len()];
+        let mut nl = NeighborList::new(0.5e-3);
+        nl.update(&pos, &radii);
+        let old_pairs = nl.pairs.clone();
+        let mark = |(i, j): (u32, u32)| Vector3::new(1.0 + i as f64, 1.0 + j as f64, 1.0);
+        for (k, &pair) in old_pairs.iter().enumerate() {
+            nl.history_m[k] = mark(pair);
+        }
+        for x in &mut pos {
+            *x += Vector3::new(uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)) * 2e-3;
+        }
+        assert!(nl.update(&pos, &radii));
+        let (mut kept, mut new) = (0, 0);
+        for (k, pair) in nl.pairs.iter().enumerate() {
+            if old_pairs.binary_search(pair).is_ok() {
+                assert_eq!(nl.history_m[k], mark(*pair), "{pair:?}");
+                kept += 1;
+            } else {
+                assert_eq!(nl.history_m[k], Vector3::zeros(), "{pair:?}");
+                new += 1;
+            }
+        }
+        assert_eq!(nl.history_m.len(), nl.pairs.len());
+        assert!(kept > 10 && new > 10, "kept {kept}, new {new}");
+    }
+
+    /// The staleness test: a particle that has moved more than skin / 2 from its position
+    /// at the last build (0.2 mm for a 0.4 mm skin; 0.21 mm and 0.19 mm tried, along a
+    /// diagonal) makes the list stale, on the serial and the parallel path of `any_moved`
+    /// and in `moved`; `update` rebuilds then (and only then, or for another particle
+    /// count). Catches a threshold of skin or skin / 4, a distance of the sum of the
+    /// positions, a staleness test that always or never fires.
+    #[test]
+    fn the_list_is_stale_once_a_particle_has_moved_half_the_skin() {
+        let skin = 0.4e-3;
+        for n in [10, PARALLEL_PARTICLES] {
+            let pos: Vec<Vector3<f64>> = (0..n)
+                .map(|i| Vector3::new(i as f64 * 0.01, 1.0, -2.0))
+                .collect();
+            let radii = vec![2e-3; n];
+            let mut nl = NeighborList::new(skin);
+            assert!(nl.update(&pos, &radii));
+            assert_eq!(nl.rebuilds, 1);
+            assert!(!nl.update(&pos, &radii));
+            let diagonal = Vector3::new(1.0, -2.0, 2.0) / 3.0;
+            for (step, stale) in [(0.19e-3, false), (0.21e-3, true)] {
+                let mut moved = pos.clone();
+                moved[n - 3] += diagonal * step;
+                let m = nl.moves();
+                assert_eq!(m.any_moved(&moved), stale, "{n} particles, {step} m");
+                assert_eq!(m.moved(n - 3, &moved[n - 3]), stale);
+                assert!(!m.moved(n - 4, &moved[n - 4]));
+                assert!(!m.moved(n, &moved[n - 3]), "no reference: not moved");
+                assert_eq!(nl.update(&moved, &radii), stale);
+            }
+            assert_eq!(nl.rebuilds, 2);
+            assert!(nl.update_known(&pos[..n - 1], &radii[..n - 1], false));
+            assert_eq!(nl.rebuilds, 3);
+        }
+    }
+
+    /// The squares ((r_i + r_j)(1 + 1e-12))^2 of the contact loop's rejection for pairs of
+    /// unlike radii, after a build and, for a list restored from a snapshot (postcard, as
+    /// the FMU's state: the field is not stored), after `ensure_touch_reach2_m2`. Catches
+    /// a reach of one radius, of the difference, a margin that shrinks the reach, or a
+    /// restored list left without the squares.
+    #[test]
+    fn touch_reach_squares_are_the_touching_distances() {
+        let pos = [
+            Vector3::zeros(),
+            Vector3::new(4e-3, 0.0, 0.0),
+            Vector3::new(-2.5e-3, 0.0, 0.0),
+        ];
+        let radii = [1e-3, 3e-3, 1.5e-3];
+        let mut nl = NeighborList::new(0.5e-3);
+        nl.update(&pos, &radii);
+        assert_eq!(nl.pairs, [(0, 1), (0, 2)]);
+        // Hand values: (4 mm (1 + 1e-12))^2 and (2.5 mm (1 + 1e-12))^2.
+        let want = [16e-6 * (1.0 + 2e-12), 6.25e-6 * (1.0 + 2e-12)];
+        let bytes = postcard::to_allocvec(&nl).unwrap();
+        let mut restored: NeighborList = postcard::from_bytes(&bytes).unwrap();
+        assert!(restored.touch_reach2_m2.is_empty());
+        restored.ensure_touch_reach2_m2(&radii);
+        for got in [&nl.touch_reach2_m2, &restored.touch_reach2_m2] {
+            assert_eq!(got.len(), 2);
+            for (g, w) in got.iter().zip(&want) {
+                assert!((g - w).abs() < 1e-15 * w, "{got:?} against {want:?}");
+            }
+        }
+    }
+
+    /// The pair adjacency of a hand-made list, pairs (0, 1), (0, 3), (1, 2), (2, 3) of five
+    /// particles (4 alone): particle 0 has entries 2 * 0 and 2 * 1, particle 1 2 * 0 + 1
+    /// and 2 * 2, particle 2 2 * 2 + 1 and 2 * 3, particle 3 2 * 1 + 1 and 2 * 3 + 1;
+    /// after a rebuild of the list to the one pair (0, 4) the table follows it, and for
+    /// another particle count it is rebuilt too. Catches a table that is not rebuilt for a
+    /// new build of the list, offsets or entries off by one, the ends swapped.
+    #[test]
+    fn pair_adjacency_lists_each_particles_pairs_in_pair_order() {
+        let mut nl = NeighborList::new(0.5e-3);
+        nl.pairs = vec![(0, 1), (0, 3), (1, 2), (2, 3)];
+        let mut adj = PairAdjacency::default();
+        adj.refresh(&mut nl, 5);
+        let want: [&[u32]; 5] = [&[0, 2], &[1, 4], &[5, 6], &[3, 7], &[]];
+        for (i, w) in want.iter().enumerate() {
+            assert_eq!(adj.of(i), *w, "particle {i}");
+        }
+        // A second refresh for the same build keeps the table.
+        adj.refresh(&mut nl, 5);
+        assert_eq!(adj.of(2), &[5, 6]);
+        // A rebuild: particles 0 and 4 touching, the others far apart.
+        let pos: Vec<Vector3<f64>> = [0.0, 1.0, 2.0, 3.0, 0.004]
+            .iter()
+            .map(|&x| Vector3::new(x, 0.0, 0.0))
+            .collect();
+        nl.rebuild(&pos, &[2e-3; 5]);
+        assert_eq!(nl.pairs, [(0, 4)]);
+        adj.refresh(&mut nl, 5);
+        let want: [&[u32]; 5] = [&[0], &[], &[], &[], &[1]];
+        for (i, w) in want.iter().enumerate() {
+            assert_eq!(adj.of(i), *w, "particle {i} after the rebuild");
+        }
+        // The same build for six particles (a sixth one alone).
+        adj.refresh(&mut nl, 6);
+        assert_eq!(adj.of(4), &[1]);
+        assert_eq!(adj.of(5), &[] as &[u32]);
+    }
+
     #[test]
     fn matches_brute_force_and_keeps_history() {
         let mut pos = Vec::new();

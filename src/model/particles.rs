@@ -621,6 +621,28 @@ mod tests {
         }
     }
 
+    /// Particles restored from a snapshot (postcard, as the FMU's state) carry no motion
+    /// factors; the first pass recomputes them: a free sphere's half kick is F/m dt/2 with
+    /// m = rho 4/3 pi r^3 written here, a held one keeps its velocity. Catches a restored
+    /// state that is not moved at all (no factors, so no particle in the pass).
+    #[test]
+    fn restored_particles_are_kicked_with_fresh_motion_factors() {
+        let mut p = Particles::new(&[Vector3::zeros(), Vector3::x()], &[2e-3, 2e-3], 1200.0);
+        p.constraint[1] = Constraint::Fixed;
+        p.force_n = vec![Vector3::new(1e-3, 0.0, -2e-3); 2];
+        p.refresh_motion_factors();
+        let bytes = postcard::to_allocvec(&p).unwrap();
+        let mut restored: Particles = postcard::from_bytes(&bytes).unwrap();
+        assert!(restored.inv_mass_per_kg.is_empty());
+        let dt = 1e-3;
+        restored.kick(dt);
+        let m = 1200.0 * 4.0 / 3.0 * std::f64::consts::PI * 8e-9;
+        let want = Vector3::new(1e-3, 0.0, -2e-3) * (0.5 * dt / m);
+        let got = restored.velocity_m_s[0];
+        assert!((got - want).norm() < 1e-12 * want.norm(), "{got} vs {want}");
+        assert_eq!(restored.velocity_m_s[1], Vector3::zeros());
+    }
+
     /// A million turns of 1e-6 rad about one axis from a tilted start: the orientation stays
     /// unit to 1e-14 and equals the closed form, the start turned by 1 rad, to 1e-9 (a
     /// million roundings of a few ulps at most, 1e-10 if they added up). Catches a
