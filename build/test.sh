@@ -8,8 +8,13 @@ cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
 step() { printf '\n==> [%s] %s\n' "$(date +%T)" "$*"; }
 
-# Debian packages (libclang-dev, zip) and the venv .venv with tests/python/requirements.txt.
-bash build/setup.sh --python
+# Debian packages (libclang-dev, zip) first; then the venv .venv with
+# tests/python/requirements.txt in the background (mostly downloads and unpacking, about a
+# minute on a fresh machine), while cargo compiles; the Python tests wait for it.
+bash build/setup.sh
+pip_log=$(mktemp)
+bash build/setup.sh --python >"$pip_log" 2>&1 &
+pip_pid=$!
 
 step "cargo fmt --check"
 cargo fmt --check
@@ -25,9 +30,12 @@ if [ -n "$tools" ]; then
     exit 1
 fi
 
-# Both crates of the workspace (the FMU's agglomerate_fmu and the tools), every target.
-step "cargo clippy --workspace --all-targets -- -D warnings"
-cargo clippy --workspace --all-targets -- -D warnings
+# Both crates of the workspace (the FMU's agglomerate_fmu and the tools), every target. In the
+# release profile, as the builds below: the build scripts and proc macros (bindgen for
+# fmi-sys, the C build of zstd under the fmi crate's zip, serde_derive, ...) are then
+# compiled and run once for the lint and the builds, not once per profile.
+step "cargo clippy --release --workspace --all-targets -- -D warnings"
+cargo clippy --release --workspace --all-targets -- -D warnings
 
 # The FMU first, then the tests, in the same release profile: agglomerate_fmu is compiled
 # once for both (it has no features), and the dependencies are shared.
@@ -39,6 +47,15 @@ bash build/package.sh
 # harness binary that the Python tests run.
 step "cargo test --release --workspace"
 cargo test --release --workspace
+
+step "the Python venv (build/setup.sh --python, run in the background above)"
+if ! wait "$pip_pid"; then
+    cat "$pip_log" >&2
+    echo "error: build/setup.sh --python failed" >&2
+    exit 1
+fi
+cat "$pip_log"
+rm -f "$pip_log"
 
 step "pytest tests/python"
 .venv/bin/python -m pytest tests/python -v
