@@ -2,7 +2,8 @@
 # The whole test suite, on a fresh machine: installs what it needs (build/setup.sh --python:
 # libclang-dev, zip, a Python venv with fmpy, libcosimpy, pytest, the ensembles' packages and
 # python/), then runs the format and lint checks of the workspace (the FMU crate and tools/),
-# builds the FMU, runs the Rust tests (which also build the harness), and the Python tests.
+# builds the FMU and the Rust tests (and with them the harness), then runs the Rust tests and
+# the Python tests side by side.
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/.."
 
@@ -43,10 +44,13 @@ step "build/package.sh"
 bash build/package.sh
 
 # Release profile: the long physics tests run at full speed. The workspace: the FMU crate's
-# tests, the tools' tests (tools/tests/study.rs, the harness's unit tests), and it builds the
-# harness binary that the Python tests run.
-step "cargo test --release --workspace"
-cargo test --release --workspace
+# tests, the tools' tests (tools/tests/study.rs, the harness's unit tests), and the harness
+# binary that the Python tests run. Built first, then run beside the Python tests: many test
+# binaries spend most of their time in one long test on one core, and the Python tests
+# (each an FMU or a harness run) fill the other; no test of either suite reads what the
+# other writes (temporary directories only).
+step "cargo test --release --workspace --no-run"
+cargo test --release --workspace --no-run
 
 step "the Python venv (build/setup.sh --python, run in the background above)"
 if ! wait "$pip_pid"; then
@@ -57,5 +61,19 @@ fi
 cat "$pip_log"
 rm -f "$pip_log"
 
-step "pytest tests/python"
-.venv/bin/python -m pytest tests/python -v
+step "cargo test --release --workspace, with pytest tests/python beside it (its log below)"
+pytest_log=$(mktemp)
+.venv/bin/python -m pytest tests/python -v >"$pytest_log" 2>&1 &
+pytest_pid=$!
+cargo_rc=0
+cargo test --release --workspace || cargo_rc=$?
+pytest_rc=0
+wait "$pytest_pid" || pytest_rc=$?
+
+step "pytest tests/python (ran beside cargo test)"
+cat "$pytest_log"
+rm -f "$pytest_log"
+if [ "$cargo_rc" -ne 0 ] || [ "$pytest_rc" -ne 0 ]; then
+    echo "error: cargo test exited with $cargo_rc, pytest with $pytest_rc" >&2
+    exit 1
+fi
