@@ -27,6 +27,17 @@ fn converged(o: QuasiStaticOutcome) -> agglomerate_fmu::model::QuasiStaticReport
     }
 }
 
+/// The default parameters with seed 1 and the spherical_random structure they build (the
+/// case of the explicit references in tests/python/golden/).
+fn spherical_random_seed_1() -> (Params, Structure) {
+    let params = Params {
+        seed: 1,
+        ..Params::default()
+    };
+    let s = StructureKind::SphericalRandom.build(&params).unwrap();
+    (params, s)
+}
+
 /// Particle-platen effective modulus (Pa).
 fn e_star_platen() -> f64 {
     1.0 / ((1.0 - NU_P * NU_P) / E_P + (1.0 - NU_PLATEN * NU_PLATEN) / E_PLATEN)
@@ -678,11 +689,7 @@ fn cube_unloaded_back_to_zero_converges() {
 /// ~2 s (release).
 #[test]
 fn sphere_answer_does_not_depend_on_the_number_of_calls() {
-    let params = Params {
-        seed: 1,
-        ..Params::default()
-    };
-    let s = StructureKind::SphericalRandom.build(&params).unwrap();
+    let (params, s) = spherical_random_seed_1();
     // (force N, peak bond stress Pa) at 0.2, 0.5, 0.75, 1 mm.
     let run = |calls: usize| -> Vec<(f64, f64)> {
         let mut w = World::new(&params, &s).unwrap();
@@ -733,11 +740,7 @@ fn sphere_answer_does_not_depend_on_the_number_of_calls() {
 /// run. Tolerance 1e-5 in force and peak stress. ~1.5 s (release).
 #[test]
 fn sphere_answer_does_not_depend_on_the_newton_start() {
-    let params = Params {
-        seed: 1,
-        ..Params::default()
-    };
-    let s = StructureKind::SphericalRandom.build(&params).unwrap();
+    let (params, s) = spherical_random_seed_1();
     let mut w = World::new(&params, &s).unwrap();
     let calls = 500;
     for k in 1..=calls {
