@@ -541,18 +541,22 @@ impl BondKernel {
     /// j, the moment on i and the moment on j (N, N m) into `actions` (entries of broken
     /// bonds untouched), and into `failing` whether it is past its strength (the failure
     /// test of [`Self::accumulate`]). Both are resized to the bond count; `failing` is
-    /// reset. Single-threaded; the same bits as the scalar law (module docs).
+    /// reset. Into `loads` the local end loads of every intact bond (the same bits as
+    /// [`Self::each_local_loads`]; entries of broken bonds untouched). Single-threaded; the
+    /// same bits as the scalar law (module docs).
     pub(crate) fn trial_loads(
         &mut self,
         bonds: &Bonds,
         position_m: &[Vector3<f64>],
         orientation: &[UnitQuaternion<f64>],
         actions: &mut Vec<[f64; 9]>,
+        loads: &mut Vec<bond::LocalLoads>,
         failing: &mut Vec<bool>,
     ) {
         self.ensure(bonds, position_m.len());
         let n = bonds.len();
         actions.resize(n, [0.0; 9]);
+        loads.resize(n, bond::LocalLoads::default());
         failing.clear();
         failing.resize(n, false);
         if n == 0 {
@@ -567,6 +571,7 @@ impl BondKernel {
         let mut sink = Trial {
             intact: &bonds.intact,
             actions,
+            loads,
             failing,
         };
         let all = Blocks::Range(0, self.blocks.len());
@@ -740,8 +745,13 @@ trait Sink {
     /// Whether the sink takes each intact bond's local loads through [`Sink::put_loads`]
     /// instead (no failure test, no global loads).
     const LOADS: bool = false;
-    /// Bond `k` carries the local end loads `l` (only called when [`Sink::LOADS`]).
+    /// Bond `k` carries the local end loads `l` (only called when [`Sink::LOADS`] or
+    /// [`Sink::KEEPS_LOADS`]).
     fn put_loads(&mut self, _k: usize, _l: bond::LocalLoads) {}
+    /// Whether the sink takes each intact bond's local loads through [`Sink::put_loads`]
+    /// as well as its global ones through [`Sink::put`] (the quasi-static residual, whose
+    /// converged evaluation gives the observables their bond loads).
+    const KEEPS_LOADS: bool = false;
 }
 
 /// Serial: straight into the particles' accumulators.
@@ -798,11 +808,13 @@ impl Sink for Store<'_> {
 struct Trial<'a> {
     intact: &'a [bool],
     actions: &'a mut [[f64; 9]],
+    loads: &'a mut [bond::LocalLoads],
     failing: &'a mut [bool],
 }
 
 impl Sink for Trial<'_> {
     const BREAKS: bool = false;
+    const KEEPS_LOADS: bool = true;
     #[inline(always)]
     fn intact(&self, k: usize) -> bool {
         self.intact[k]
@@ -819,6 +831,10 @@ impl Sink for Trial<'_> {
     #[inline(always)]
     fn failing(&mut self, k: usize) {
         self.failing[k] = true;
+    }
+    #[inline(always)]
+    fn put_loads(&mut self, k: usize, l: bond::LocalLoads) {
+        self.loads[k] = l;
     }
 }
 
@@ -982,28 +998,11 @@ fn run_block<const N: usize, S: Sink>(bi: usize, blk: &BondBlock, state: &State,
             // reports are not the time step's hot loop).
             let (_, l, _) = lane_loads::<N>(blk, attach_j, off, state, active);
             // Through memory, lane-major, as the loads below.
-            let mut out = [
-                l.axial_n.0,
-                l.shear_n[0].0,
-                l.shear_n[1].0,
-                l.torsion_n_m.0,
-                l.bending_i_n_m[0].0,
-                l.bending_i_n_m[1].0,
-                l.bending_j_n_m[0].0,
-                l.bending_j_n_m[1].0,
-            ];
+            let mut out = load_rows(&l);
             std::hint::black_box(&mut out);
-            #[allow(clippy::needless_range_loop)] // lane k of every row
             for k in 0..N {
                 if MaskX::lane_set(active, k) {
-                    let loads = bond::LocalLoads {
-                        axial_n: out[0][k],
-                        shear_n: [out[1][k], out[2][k]],
-                        torsion_n_m: out[3][k],
-                        bending_i_n_m: [out[4][k], out[5][k]],
-                        bending_j_n_m: [out[6][k], out[7][k]],
-                    };
-                    sink.put_loads(base + k, loads);
+                    sink.put_loads(base + k, local_loads_of(&out, k));
                 }
             }
             continue;
@@ -1013,18 +1012,27 @@ fn run_block<const N: usize, S: Sink>(bi: usize, blk: &BondBlock, state: &State,
         // lanes one by one for the sums instead makes it pack across components). The law
         // runs with the series rotation vectors in every lane (no branch inside the vector
         // code); the rare intact bonds beyond the series range are recomputed one by one.
-        let (a, fails, inexact) = lanes::<N>(blk, attach_j, failure, off, state, MaskX([0; N]));
+        let (a, l, fails, inexact) = lanes::<N>(blk, attach_j, failure, off, state, MaskX([0; N]));
         let mut out = LaneOut {
             a: action_rows(&a),
             fails: fails.0,
         };
         std::hint::black_box(&mut out);
+        // The local loads only where the sink keeps them (compiled out elsewhere).
+        let mut loads = [[0.0; N]; 8];
+        if S::KEEPS_LOADS {
+            loads = load_rows(&l);
+            std::hint::black_box(&mut loads);
+        }
         let redo = inexact & active;
         if F64x::<N>::any(redo) {
             for k in 0..N {
                 if MaskX::lane_set(redo, k) {
-                    let (a, fails) = exact_lane(blk, attach_j, failure, off + k, state);
+                    let (a, l, fails) = exact_lane(blk, attach_j, failure, off + k, state);
                     for (row, v) in out.a.iter_mut().zip(a) {
+                        row[k] = v;
+                    }
+                    for (row, v) in loads.iter_mut().zip(l) {
                         row[k] = v;
                     }
                     out.fails[k] = if fails { u64::MAX } else { 0 };
@@ -1049,7 +1057,37 @@ fn run_block<const N: usize, S: Sink>(bi: usize, blk: &BondBlock, state: &State,
                 blk.j[off + k] as usize,
                 std::array::from_fn(|c| out.a[c][k]),
             );
+            if S::KEEPS_LOADS {
+                sink.put_loads(base + k, local_loads_of(&loads, k));
+            }
         }
+    }
+}
+
+/// The lane rows of a lane group's local loads, in the order of [`local_loads_of`].
+#[inline(always)]
+fn load_rows<const N: usize>(l: &LoadsL<F64x<N>>) -> [[f64; N]; 8] {
+    [
+        l.axial_n.0,
+        l.shear_n[0].0,
+        l.shear_n[1].0,
+        l.torsion_n_m.0,
+        l.bending_i_n_m[0].0,
+        l.bending_i_n_m[1].0,
+        l.bending_j_n_m[0].0,
+        l.bending_j_n_m[1].0,
+    ]
+}
+
+/// Lane `k` of the rows of [`load_rows`].
+#[inline(always)]
+fn local_loads_of<const N: usize>(rows: &[[f64; N]; 8], k: usize) -> bond::LocalLoads {
+    bond::LocalLoads {
+        axial_n: rows[0][k],
+        shear_n: [rows[1][k], rows[2][k]],
+        torsion_n_m: rows[3][k],
+        bending_i_n_m: [rows[4][k], rows[5][k]],
+        bending_j_n_m: [rows[6][k], rows[7][k]],
     }
 }
 
@@ -1085,9 +1123,9 @@ fn action_rows<const N: usize>(a: &bond::ActionL<F64x<N>>) -> [[f64; N]; 9] {
     ]
 }
 
-/// Loads (the rows of [`action_rows`]) and failure flag of bond `off` of a block with exact
-/// rotation vectors: one lane of the same law, out of line (rare: bonds turned by more
-/// than about 0.1 rad).
+/// Loads (the rows of [`action_rows`]), local loads (the rows of [`load_rows`]) and failure
+/// flag of bond `off` of a block with exact rotation vectors: one lane of the same law, out
+/// of line (rare: bonds turned by more than about 0.1 rad).
 #[cold]
 #[inline(never)]
 fn exact_lane(
@@ -1096,14 +1134,18 @@ fn exact_lane(
     failure: &FailureBlock,
     off: usize,
     state: &State,
-) -> ([f64; 9], bool) {
-    let (a, fails, _) = lanes::<1>(blk, attach_j, failure, off, state, MaskX([u64::MAX]));
-    (action_rows(&a).map(|r| r[0]), MaskX::lane_set(fails, 0))
+) -> ([f64; 9], [f64; 8], bool) {
+    let (a, l, fails, _) = lanes::<1>(blk, attach_j, failure, off, state, MaskX([u64::MAX]));
+    (
+        action_rows(&a).map(|r| r[0]),
+        load_rows(&l).map(|r| r[0]),
+        MaskX::lane_set(fails, 0),
+    )
 }
 
-/// Loads and failure mask of the `N` bonds `off..off + N` of a block, and the lanes whose
-/// rotation vectors are beyond the series range and not `exact` (their loads are not
-/// exact).
+/// Loads, local loads and failure mask of the `N` bonds `off..off + N` of a block, and the
+/// lanes whose rotation vectors are beyond the series range and not `exact` (their loads
+/// are not exact).
 #[inline(always)]
 fn lanes<const N: usize>(
     blk: &BondBlock,
@@ -1112,10 +1154,10 @@ fn lanes<const N: usize>(
     off: usize,
     state: &State,
     exact: MaskX<N>,
-) -> (bond::ActionL<F64x<N>>, MaskX<N>, MaskX<N>) {
+) -> (bond::ActionL<F64x<N>>, LoadsL<F64x<N>>, MaskX<N>, MaskX<N>) {
     let (d, loads, inexact) = lane_loads::<N>(blk, attach_j, off, state, exact);
     let fails = fails_l(&loads, failure, off);
-    (action_l(&loads, &d.frame), fails, inexact)
+    (action_l(&loads, &d.frame), loads, fails, inexact)
 }
 
 /// Deformation and local loads of the `N` bonds `off..off + N` of a block, and the lanes

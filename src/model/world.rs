@@ -1090,7 +1090,9 @@ impl World {
     }
 
     /// [`Self::observables`] with the bond loads by the bond kernel where it is built
-    /// (`use_kernel`), else by the scalar law.
+    /// (`use_kernel`: those the last quasi-static call kept while the world holds its
+    /// equilibrium, `World::observed_bond_loads`, else a kernel pass), else by the scalar
+    /// law; the fragments by the quasi-static layout while it fits (the same values).
     pub(super) fn observables_by(&self, use_kernel: bool) -> Observables {
         let mut o = Observables {
             time_s: self.time_s,
@@ -1142,7 +1144,14 @@ impl World {
         // The loads by the bond kernel (in lanes) where it is built for these bonds, else
         // by the scalar law (the same bits: test `observables_by_the_kernel_are_the_scalar_law_s`).
         let p = &self.particles;
-        if !use_kernel
+        if let Some(loads) = self.observed_bond_loads().filter(|_| use_kernel) {
+            // The loads of the quasi-static equilibrium the world holds (the kernel's bits).
+            for (k, &l) in loads.iter().enumerate() {
+                if self.bonds.intact[k] {
+                    add(k, l);
+                }
+            }
+        } else if !use_kernel
             || !self.bond_kernel.each_local_loads(
                 &self.bonds,
                 &p.position_m,
@@ -1156,7 +1165,9 @@ impl World {
                 }
             }
         }
-        let (fragments, largest) = self.fragments();
+        let (fragments, largest) = self
+            .fragments_by_layout()
+            .unwrap_or_else(|| self.fragments());
         o.fragments = fragments;
         o.largest_fragment_mass_fraction = largest;
         if o.intact_bonds > 0 {

@@ -62,8 +62,12 @@
 //!
 //! # Newton strategy
 //! The last factorisation is kept (also across calls) and reused while the residual
-//! contracts by at least [`REUSE_RATE`] per iteration (modified Newton); otherwise the
-//! tangent is assembled and factorised at the current iterate. The symbolic LU is reused
+//! contracts by at least [`REUSE_RATE`] per iteration (modified Newton); otherwise, while
+//! the residual is above [`REFACTOR_MARGIN`] times its tolerance, the tangent is assembled
+//! and factorised at the current iterate (closer to the tolerance another step with the
+//! kept factorisation and the new secant pair is cheaper than a factorisation: 500 calls
+//! to 1 mm on spherical_random with the predictor below, 28 -> 11 factorisations, 933 ->
+//! 915 residual evaluations; on the cube 10 -> 9 and 753 -> 825). The symbolic LU is reused
 //! while the sparsity pattern (free particle blocks coupled by intact bonds and by the
 //! neighbour list's candidate pairs) does not change. A step with a fresh tangent that
 //! increases the residual is halved (at most [`LINE_SEARCH_HALVINGS`] times). Between
@@ -74,9 +78,19 @@
 //! of the contacts growing with their overlap) costs fewer iterations and fewer
 //! factorisations; a corrected step that does not reduce the residual is retried without
 //! the pairs before the tangent is refactorised. The predictor extrapolates the last
-//! [`PREDICTOR_POINTS`] converged increments by the Lagrange polynomial in the platen
-//! displacement (quadratic; higher degrees amplify the round-off of the converged states
-//! and were slower on the cube and spherical_random). It extrapolates estimates of the
+//! [`PREDICTOR_POINTS`] (5) converged increments by the least-squares polynomial of degree
+//! [`PREDICTOR_DEGREE`] (3) in the platen displacement through them and the committed
+//! state (the interpolating one while fewer are kept). The interpolating quadratic through
+//! the last two increments, used before, multiplied the errors of the three states it
+//! goes through by its weights (3, -3, 1): at its prediction the residual was 1.8 times
+//! the tolerance in the median of the cube's 500 calls to 1 mm (a quarter below 0.7, a
+//! quarter above 11), and 288 calls needed a second evaluation. A least-squares fit over
+//! more states than its degree needs averages those errors (counted over 500 calls to
+//! 1 mm, with [`REFACTOR_MARGIN`]: residual evaluations 932 -> 825 on the cube and 1107 ->
+//! 915 on spherical_random, factorisations 8 -> 9 and 10 -> 11; degree 4 over 7 states:
+//! 773 and 934 evaluations, 9 and 12 factorisations, more instructions on the sphere;
+//! the interpolating cubic through 3 increments: 862 and 999, with 9 and 20). It
+//! extrapolates estimates of the
 //! equilibria, not the committed states themselves: an increment that converges at its
 //! first evaluation has had its correction solved for the energy check (with the kept
 //! factorisation and the secant pairs, then not applied: the criterion holds without it),
@@ -202,6 +216,7 @@ use std::time::Instant;
 
 use nalgebra::{UnitQuaternion, Vector3};
 
+use super::bond::LocalLoads;
 use super::bond_kernel::ForceBase;
 use super::neighbor::NeighborList;
 use super::particles::Constraint;
@@ -348,6 +363,22 @@ pub struct Cache {
     eval: Eval,
     start: Option<Snapshot>,
     committed: Option<Committed>,
+    /// The bond loads of the equilibrium the last call ended in ([`World::observed_bond_loads`]).
+    observed: Observed,
+}
+
+/// The local end loads of every bond at the equilibrium a call ended in (those of its last
+/// residual evaluation, by the bond kernel's `trial_loads`: the same bits as
+/// `BondKernel::each_local_loads` at that state), with the particle state and the intact
+/// flags they belong to: `World::observables` takes them while the world still holds that
+/// state, instead of a second pass of the bond law over every bond.
+#[derive(Default)]
+struct Observed {
+    valid: bool,
+    x: Vec<Vector3<f64>>,
+    q: Vec<UnitQuaternion<f64>>,
+    intact: Vec<bool>,
+    loads: Vec<LocalLoads>,
 }
 
 impl Cache {
@@ -484,6 +515,9 @@ struct Eval {
     /// strength (the bond kernel's output).
     bond_actions: Vec<[f64; 9]>,
     bond_failing: Vec<bool>,
+    /// Per bond its local end loads (the bond kernel's output; entries of broken bonds
+    /// stale).
+    bond_loads: Vec<LocalLoads>,
     /// The free rotations at this evaluation's state and whether they have been found
     /// ([`World::find_free_rotations`]; every evaluation resets the flag).
     free_rotations: Vec<FreeRotation>,
@@ -560,8 +594,72 @@ impl World {
         }
         let mut cache = std::mem::take(&mut self.quasi_static);
         let result = self.equilibrate_with(&mut cache, displacement_m, duration_s);
+        cache.observed.valid = false;
+        if result.is_ok() {
+            // The world holds the state of the last evaluation (the converged one of the
+            // last increment solved: `solve_to`, also at the end of a bisection).
+            let o = &mut cache.observed;
+            std::mem::swap(&mut o.loads, &mut cache.eval.bond_loads);
+            copy_into(&mut o.x, &self.particles.position_m);
+            copy_into(&mut o.q, &self.particles.orientation);
+            copy_into(&mut o.intact, &self.bonds.intact);
+            o.valid = o.loads.len() == self.bonds.len();
+        }
         self.quasi_static = cache;
         result
+    }
+
+    /// The local end loads of every bond (entries of broken bonds meaningless) at the
+    /// equilibrium the last quasi-static call ended in, while the world still holds that
+    /// state (the same positions and orientations to the bit and the same intact bonds):
+    /// the loads `BondKernel::each_local_loads` gives there, bit for bit (the same lanes of
+    /// the same law). `None` otherwise (e.g. after an explicit step or a particle moved by
+    /// hand).
+    pub(super) fn observed_bond_loads(&self) -> Option<&[LocalLoads]> {
+        let o = &self.quasi_static.observed;
+        let p = &self.particles;
+        let same_x = |a: &Vector3<f64>, b: &Vector3<f64>| {
+            a.iter()
+                .zip(b.iter())
+                .all(|(u, v)| u.to_bits() == v.to_bits())
+        };
+        let same_q = |a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>| {
+            a.coords
+                .iter()
+                .zip(b.coords.iter())
+                .all(|(u, v)| u.to_bits() == v.to_bits())
+        };
+        let fits = o.valid
+            && o.x.len() == p.len()
+            && o.q.len() == p.len()
+            && o.intact == self.bonds.intact
+            && o.x.iter().zip(&p.position_m).all(|(a, b)| same_x(a, b))
+            && o.q.iter().zip(&p.orientation).all(|(a, b)| same_q(a, b));
+        fits.then_some(&o.loads[..])
+    }
+
+    /// The fragments (count, largest mass fraction) by the components through intact bonds
+    /// of the last quasi-static call's layout, while it fits the world (the same
+    /// constraints and intact bonds): the values of `World::fragments` bit for bit (the
+    /// same components; each component's mass summed in particle order). `None` without
+    /// such a layout.
+    pub(super) fn fragments_by_layout(&self) -> Option<(usize, f64)> {
+        let l = self.quasi_static.layout.as_ref()?;
+        if !l.fits(self) {
+            return None;
+        }
+        let p = &self.particles;
+        let n = p.len();
+        let mut mass = vec![0.0; n];
+        let mut count = 0;
+        for i in 0..n {
+            let r = l.bond_root[i] as usize;
+            count += usize::from(r == i);
+            mass[r] += p.mass_kg[i];
+        }
+        let total: f64 = p.mass_kg.iter().sum();
+        let largest = mass.iter().cloned().fold(0.0, f64::max);
+        Some((count, if total > 0.0 { largest / total } else { 0.0 }))
     }
 
     /// Whether [`Self::equilibrate`] runs no parallel (rayon) code on this world, so that a
@@ -1277,7 +1375,9 @@ impl World {
                 let rate = e.norm_n / norm_old;
                 fresh = false;
                 // A slow contraction matters only while the residual is not yet small.
-                if (rate > REUSE_RATE || cache.lu.prefers_current_tangent()) && e.norm_n > tol_r {
+                if (rate > REUSE_RATE || cache.lu.prefers_current_tangent())
+                    && e.norm_n > REFACTOR_MARGIN * tol_r
+                {
                     need_refactor = true;
                 }
                 break;
@@ -1384,6 +1484,7 @@ impl World {
             &self.particles.position_m,
             &self.particles.orientation,
             &mut e.bond_actions,
+            &mut e.bond_loads,
             &mut e.bond_failing,
         );
         let p = &self.particles;
@@ -1804,15 +1905,54 @@ fn predicted_increment(cache: &Cache, n: usize, du_platen: f64, du: &mut [f64]) 
     }
 }
 
-/// Increments kept for the predictor: a polynomial of degree PREDICTOR_POINTS through the
-/// committed state and that many earlier converged states.
-pub const PREDICTOR_POINTS: usize = 2;
+/// Converged increments kept for the predictor (module docs, "Newton strategy").
+pub const PREDICTOR_POINTS: usize = 5;
+/// Degree of the predictor's least-squares polynomial through the committed state and the
+/// [`PREDICTOR_POINTS`] earlier ones (the interpolating polynomial while fewer are kept).
+pub const PREDICTOR_DEGREE: usize = 3;
+/// A slow contraction (rate above [`REUSE_RATE`]) refactorises the tangent only while the
+/// residual is above this multiple of its tolerance (module docs, "Newton strategy").
+pub const REFACTOR_MARGIN: f64 = 3.0;
+const _: () = assert!(PREDICTOR_DEGREE <= PREDICTOR_POINTS && PREDICTOR_POINTS < 8);
+
+/// Weights w_j (j = 0..m, abscissae `s`, m + 1 > `degree`) of the least-squares polynomial
+/// of `degree` through values y_j at `s`, evaluated at `t`: p(t) = sum_j w_j y_j. With the
+/// Vandermonde matrix V (rows (1, s_j, ..., s_j^degree)) and v(t) its row at t, the
+/// coefficients are (V^T V)^-1 V^T y, so w = V (V^T V)^-1 v(t) (the normal equations, in
+/// abscissae scaled by the largest |s_j|). Left zero when V^T V is singular.
+fn least_squares_weights(s: &[f64], t: f64, degree: usize, w: &mut [f64; 8]) {
+    let d1 = degree + 1;
+    let scale = s.iter().map(|v| v.abs()).fold(0.0, f64::max);
+    if scale == 0.0 {
+        return;
+    }
+    let pw = |x: f64, k: usize| x.powi(k as i32);
+    let mut g = nalgebra::DMatrix::<f64>::zeros(d1, d1);
+    for &sj in s {
+        let x = sj / scale;
+        for a in 0..d1 {
+            for b in 0..d1 {
+                g[(a, b)] += pw(x, a) * pw(x, b);
+            }
+        }
+    }
+    let v = nalgebra::DVector::<f64>::from_fn(d1, |a, _| pw(t / scale, a));
+    let Some(ch) = g.cholesky() else {
+        return;
+    };
+    let z = ch.solve(&v);
+    for (j, &sj) in s.iter().enumerate() {
+        let x = sj / scale;
+        w[j] = (0..d1).map(|a| z[a] * pw(x, a)).sum();
+    }
+}
 
 /// The predictor (module docs, "Newton strategy"): the states s_0 = 0 (the committed one,
 /// increment 0), s_1 = -a_1 (increment -d_1), s_2 = -a_1 - a_2 (-d_1 - d_2), ... of the
-/// last converged increments d_k with platen increments a_k (latest first), interpolated by
-/// the Lagrange polynomial in the platen displacement and evaluated at s = `du_platen`.
-/// Zero without a usable history.
+/// last m converged increments d_k with platen increments a_k (latest first), fitted by the
+/// least-squares polynomial of degree [`PREDICTOR_DEGREE`] in the platen displacement
+/// (the interpolating Lagrange polynomial of degree m while m <= `PREDICTOR_DEGREE`) and
+/// evaluated at s = `du_platen`. Zero without a usable history.
 fn predict(
     increments: &std::collections::VecDeque<(Vec<f64>, f64)>,
     n: usize,
@@ -1833,17 +1973,21 @@ fn predict(
     for k in 1..=m {
         s[k] = s[k - 1] - increments[k - 1].1;
     }
-    // Lagrange weights L_j(du_platen), j = 0..m; point j > 0 is the negative cumulative
-    // increment -(d_1 + ... + d_j); point 0 is zero.
     let mut cum_weight = [0.0f64; 8];
-    for j in 1..=m {
-        let mut l = 1.0;
-        for i in 0..=m {
-            if i != j {
-                l *= (du_platen - s[i]) / (s[j] - s[i]);
+    if PREDICTOR_DEGREE < m {
+        least_squares_weights(&s[..=m], du_platen, PREDICTOR_DEGREE, &mut cum_weight);
+    } else {
+        // Lagrange weights L_j(du_platen), j = 0..m; point j > 0 is the negative cumulative
+        // increment -(d_1 + ... + d_j); point 0 is zero.
+        for j in 1..=m {
+            let mut l = 1.0;
+            for i in 0..=m {
+                if i != j {
+                    l *= (du_platen - s[i]) / (s[j] - s[i]);
+                }
             }
+            cum_weight[j] = l;
         }
-        cum_weight[j] = l;
     }
     // sum_j L_j (-(d_1 + .. + d_j)) = -sum_k d_k sum_{j >= k} L_j.
     for k in (1..m).rev() {
@@ -1923,6 +2067,79 @@ mod tests {
         // An increment converged without a correction forgets it.
         converged_at(&mut cache, &layout, &d2, h, None);
         assert!(cache.correction.is_empty());
+    }
+
+    /// The least-squares weights of the predictor against closed forms: the straight line
+    /// through 4 equally spaced points s = 0, -1, -2, -3 at t = 1 has the weights
+    /// w_j = 1/4 + (s_j - sbar)(t - sbar) / sum_i (s_i - sbar)^2 with sbar = -1.5 and the
+    /// sum 5: (1, 0.5, 0, -0.5); degree 0 is the mean (1/3 each); and a cubic over 6
+    /// unequally spaced points reproduces any cubic exactly (sum_j w_j p(s_j) = p(t)), which
+    /// the interpolating weights of a lower degree, or weights from unscaled or
+    /// mis-indexed powers, do not.
+    #[test]
+    fn least_squares_weights_match_closed_forms() {
+        let mut w = [0.0; 8];
+        least_squares_weights(&[0.0, -1.0, -2.0, -3.0], 1.0, 1, &mut w);
+        for (k, want) in [1.0, 0.5, 0.0, -0.5].into_iter().enumerate() {
+            assert!((w[k] - want).abs() < 1e-14, "line: w_{k} = {}", w[k]);
+        }
+        let mut w = [0.0; 8];
+        least_squares_weights(&[0.0, -2e-6, -4e-6], 2e-6, 0, &mut w);
+        for k in 0..3 {
+            assert!((w[k] - 1.0 / 3.0).abs() < 1e-14, "mean: w_{k} = {}", w[k]);
+        }
+        let s = [0.0, -2e-6, -3e-6, -5e-6, -6e-6, -9e-6];
+        let t = 2e-6;
+        let mut w = [0.0; 8];
+        least_squares_weights(&s, t, 3, &mut w);
+        let p =
+            |x: f64| 0.3 - 2.0 * (x / 1e-6) + 0.7 * (x / 1e-6).powi(2) - 0.05 * (x / 1e-6).powi(3);
+        let fit: f64 = s.iter().zip(&w).map(|(&x, &wj)| wj * p(x)).sum();
+        assert!(
+            (fit - p(t)).abs() < 1e-10 * p(t).abs(),
+            "cubic: {fit} against {}",
+            p(t)
+        );
+    }
+
+    /// `World::observables` after a quasi-static call takes the bond loads of the converged
+    /// evaluation (`Cache::observed`) and the fragments of the layout: every field prints
+    /// (shortest round-trip form, so bit for bit) as that of a clone of the world, whose
+    /// empty cache makes it run the bond kernel's `each_local_loads` and `World::fragments`.
+    /// Loads kept from an earlier trial instead of the converged one, lanes mixed up, or
+    /// loads still used after a particle has been moved by hand fail it.
+    #[test]
+    fn observables_from_the_converged_evaluation_are_those_of_a_fresh_pass() {
+        let params = Params {
+            seed: 1,
+            ..Params::default()
+        };
+        let s = crate::structure::StructureKind::parse("cubic_tetrahedral", None)
+            .unwrap()
+            .build(&params)
+            .unwrap();
+        let mut w = World::new(&params, &s).unwrap();
+        let same = |w: &World| {
+            format!("{:?}", w.observables()) == format!("{:?}", w.clone().observables())
+        };
+        for k in 1..=6 {
+            let o = w.equilibrate(20e-6 * k as f64, 1e-3).unwrap();
+            assert!(matches!(o, QuasiStaticOutcome::Converged(_)));
+            assert!(w.observed_bond_loads().is_some(), "call {k}");
+            assert!(w.fragments_by_layout().is_some());
+            assert!(same(&w), "call {k}");
+        }
+        assert!(w.observables().peak_bond_stress_pa > 0.0);
+        // A free particle moved by hand: the kept loads are not those of this state.
+        let i = w
+            .particles()
+            .constraint
+            .iter()
+            .position(|c| *c == Constraint::Free)
+            .unwrap();
+        w.particles_mut().position_m[i].x += 1e-9;
+        assert!(w.observed_bond_loads().is_none());
+        assert!(same(&w));
     }
 
     /// A pinned particle (free, held by nothing: the singular-case rule) keeps its

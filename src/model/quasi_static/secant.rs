@@ -82,6 +82,28 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     sum
 }
 
+/// o_i -= (g y_i) iw_i for every i (the same operations in every build: vectorised, no
+/// FMA, so the same bits). Compiled also for AVX2, chosen at run time.
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+fn sub_scaled(o: &mut [f64], g: f64, y: &[f64], iw: &[f64]) {
+    assert!(
+        y.len() == o.len() && iw.len() == o.len(),
+        "slices of different lengths"
+    );
+    for i in 0..o.len() {
+        o[i] -= g * y[i] * iw[i];
+    }
+}
+
+/// a_i += g b_i for every i (as [`sub_scaled`]).
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+fn add_scaled(a: &mut [f64], g: f64, b: &[f64]) {
+    assert_eq!(a.len(), b.len(), "slices of different lengths");
+    for i in 0..a.len() {
+        a[i] += g * b[i];
+    }
+}
+
 impl Secant {
     /// Forgets every pair (after a new factorisation, a cut or a new layout).
     pub fn clear(&mut self) {
@@ -212,9 +234,7 @@ impl Secant {
         // rhs = r - Y g = W^-1 (W r - (W Y) g).
         for (i, &k) in self.order.iter().enumerate() {
             if g[i] != 0.0 {
-                for ((o, y), iw) in rhs.iter_mut().zip(&self.yw[k]).zip(inv_w) {
-                    *o -= g[i] * y * iw;
-                }
+                sub_scaled(rhs, g[i], &self.yw[k], inv_w);
             }
         }
         self.g = g;
@@ -225,9 +245,7 @@ impl Secant {
     pub fn correct(&self, step: &mut [f64]) {
         for (&g, &k) in self.g.iter().zip(&self.order) {
             if g != 0.0 {
-                for (a, b) in step.iter_mut().zip(&self.s[k]) {
-                    *a += g * b;
-                }
+                add_scaled(step, g, &self.s[k]);
             }
         }
     }
