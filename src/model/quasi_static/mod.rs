@@ -2074,8 +2074,8 @@ mod tests {
     /// w_j = 1/4 + (s_j - sbar)(t - sbar) / sum_i (s_i - sbar)^2 with sbar = -1.5 and the
     /// sum 5: (1, 0.5, 0, -0.5); degree 0 is the mean (1/3 each); and a cubic over 6
     /// unequally spaced points reproduces any cubic exactly (sum_j w_j p(s_j) = p(t)), which
-    /// the interpolating weights of a lower degree, or weights from unscaled or
-    /// mis-indexed powers, do not.
+    /// the interpolating weights of a lower degree, or weights from mis-indexed powers, do
+    /// not.
     #[test]
     fn least_squares_weights_match_closed_forms() {
         let mut w = [0.0; 8];
