@@ -4,18 +4,28 @@
 //! 6-cell diamond block above the parallel threshold) and a short run of `diamond_block_16`,
 //! each on 1 and 2 threads. For changes that must keep the bits: run it before and after
 //! and compare the lines (the two thread counts of a case must agree, too). Not a test of
-//! the model: the hashes are only compared with themselves.
+//! the model: the hashes are only compared with themselves. `--baseline` forces the
+//! baseline x86-64 path of the bond kernel and the particle pass (lanes of 4, SSE2); the
+//! hashes must be the same.
 
 use std::hash::{DefaultHasher, Hash, Hasher};
 
-use agglomerate_fmu::model::{Params, PlatenPath, World};
+use agglomerate_fmu::model::{KernelPath, Params, PlatenPath, World};
 use agglomerate_fmu::structure::{cubic_tetrahedral, diamond_block, spherical_random, Structure};
 
-/// Runs `steps` steps with the top platen at `speed_m_s` on `threads` threads and prints
-/// the fingerprint.
-fn run(name: &str, structure: &Structure, threads: usize, steps: u64, speed_m_s: f64) {
+/// Runs `steps` steps with the top platen at `speed_m_s` on `threads` threads (on the
+/// compiled `path`, `None`: the detected one) and prints the fingerprint.
+fn run(
+    name: &str,
+    structure: &Structure,
+    threads: usize,
+    steps: u64,
+    speed_m_s: f64,
+    path: Option<KernelPath>,
+) {
     let params = Params::default();
     let mut world = World::new(&params, structure).expect("valid structure");
+    world.set_bond_kernel_path(path);
     let dt = world.time_step_s();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -61,6 +71,8 @@ fn run(name: &str, structure: &Structure, threads: usize, steps: u64, speed_m_s:
 }
 
 fn main() {
+    let baseline = std::env::args().any(|a| a == "--baseline");
+    let path = baseline.then_some(KernelPath::Baseline);
     let r = Params::default().particle_radius_m;
     let cases: [(&str, Structure, u64, f64); 4] = [
         ("cube", cubic_tetrahedral(r), 30_000, 0.05),
@@ -75,7 +87,7 @@ fn main() {
     ];
     for (name, structure, steps, speed) in &cases {
         for threads in [1, 2] {
-            run(name, structure, threads, *steps, *speed);
+            run(name, structure, threads, *steps, *speed, path);
         }
     }
 }

@@ -230,7 +230,7 @@ impl BondKernel {
 
     /// The path the kernel runs.
     pub fn path(&self) -> KernelPath {
-        self.forced.unwrap_or_else(detected)
+        self.forced.unwrap_or_else(detected_path)
     }
 
     /// Rebuilds the cache if it does not belong to `bonds` and `n_particles` particles.
@@ -685,7 +685,7 @@ impl Partition {
 }
 
 /// The detected path, once per process.
-fn detected() -> KernelPath {
+pub(super) fn detected_path() -> KernelPath {
     static PATH: std::sync::OnceLock<KernelPath> = std::sync::OnceLock::new();
     *PATH.get_or_init(KernelPath::detect)
 }

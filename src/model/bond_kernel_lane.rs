@@ -43,6 +43,8 @@ pub trait Lane:
     fn lt(self, rhs: Self) -> Self::Mask;
     /// `self > rhs` per lane (false where either is NaN).
     fn gt(self, rhs: Self) -> Self::Mask;
+    /// `self == rhs` per lane (false where either is NaN; -0.0 equals +0.0).
+    fn equal(self, rhs: Self) -> Self::Mask;
     /// Per lane: `a` where `m` is set, else `b`.
     fn select(m: Self::Mask, a: Self, b: Self) -> Self;
     /// True when any lane of `m` is set.
@@ -77,6 +79,10 @@ impl Lane for f64 {
     #[inline(always)]
     fn gt(self, rhs: Self) -> bool {
         self > rhs
+    }
+    #[inline(always)]
+    fn equal(self, rhs: Self) -> bool {
+        self == rhs
     }
     #[inline(always)]
     fn select(m: bool, a: Self, b: Self) -> Self {
@@ -213,6 +219,14 @@ impl<const N: usize> Lane for F64x<N> {
         rhs.lt(self)
     }
     #[inline(always)]
+    fn equal(self, rhs: Self) -> MaskX<N> {
+        let mut out = [0; N];
+        for k in 0..N {
+            out[k] = if self.0[k] == rhs.0[k] { u64::MAX } else { 0 };
+        }
+        MaskX(out)
+    }
+    #[inline(always)]
     fn select(m: MaskX<N>, a: Self, b: Self) -> Self {
         let mut out = [0.0; N];
         for k in 0..N {
@@ -266,9 +280,13 @@ mod tests {
             assert_eq!(b.abs().sqrt().0[k].to_bits(), y.abs().sqrt().to_bits());
             assert_eq!(F64x::mask_lane(m, k), x < y);
             assert_eq!(F64x::mask_lane(a.gt(b), k), x > y);
+            assert_eq!(F64x::mask_lane(a.equal(b), k), x == y);
             let want = if x < y { x } else { y };
             assert_eq!(sel.0[k].to_bits(), want.to_bits());
         }
+        // -0.0 equals +0.0, NaN equals nothing (as `==` on f64).
+        let z = F64x([-0.0, 0.0, f64::NAN, 1.0]).equal(F64x([0.0, -0.0, f64::NAN, 1.0]));
+        assert_eq!(z.0.map(|m| m != 0), [true, true, false, true]);
         assert!(F64x::any(m));
         assert!(!F64x::any(F64x::<4>::splat(1.0).lt(F64x::splat(1.0))));
     }

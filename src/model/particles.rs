@@ -3,8 +3,13 @@
 //! Owns: positions, velocities, orientations, angular velocities, mass properties, force and
 //! torque accumulators, constraints. Does not compute forces.
 
+use multiversion::multiversion;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
+
+use super::bond_kernel::{detected_path, KernelPath};
+use super::bond_kernel_lane::{F64x, Lane};
+use super::neighbor::Moves;
 
 /// How a particle moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -297,6 +302,222 @@ impl VerletStep {
     }
 }
 
+/// The velocity Verlet passes `step` over the particles of `c` ([`VerletStep::apply`]), in
+/// lanes of particles compiled for `path` (4 on baseline x86-64, 8 with AVX2 or AVX-512, the
+/// bond kernel's widths and dispatch) and one by one for the remainder; then, with `moves`,
+/// the neighbour list's staleness test of each drifted particle. Returns whether one of them
+/// moved beyond it. Every lane makes the scalar pass's IEEE operations in its order (no
+/// fused multiply-add), so every path and width gives the same bits.
+pub(super) fn verlet_pass(
+    path: KernelPath,
+    step: &VerletStep,
+    c: MotionChunk,
+    moves: Option<&Moves>,
+) -> bool {
+    match path {
+        KernelPath::Baseline => verlet_lanes::<4>(step, c, moves),
+        KernelPath::Avx2 => verlet_avx2(step, c, moves),
+        KernelPath::Avx512 => verlet_avx512(step, c, moves),
+    }
+}
+
+/// [`verlet_lanes`] compiled for AVX2 (the baseline clone where the CPU lacks it), lanes of 8.
+#[multiversion(targets("x86_64+avx2+avx"))]
+fn verlet_avx2(step: &VerletStep, c: MotionChunk, moves: Option<&Moves>) -> bool {
+    verlet_lanes::<8>(step, c, moves)
+}
+
+/// [`verlet_lanes`] compiled for AVX-512 (the baseline clone where the CPU lacks it).
+#[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl+avx2+avx"))]
+fn verlet_avx512(step: &VerletStep, c: MotionChunk, moves: Option<&Moves>) -> bool {
+    verlet_lanes::<8>(step, c, moves)
+}
+
+/// [`verlet_pass`] in lanes of `N` particles.
+#[inline(always)]
+fn verlet_lanes<const N: usize>(step: &VerletStep, c: MotionChunk, moves: Option<&Moves>) -> bool {
+    let n = c.len();
+    let (mut head, mut tail) = c.split_at(n - n % N);
+    let mut moved = false;
+    let mut g = 0;
+    while g + N <= head.len() {
+        step.apply_lanes::<N>(&mut head, g);
+        if let Some(mv) = moves {
+            for k in g..g + N {
+                moved |= mv.moved(head.start + k, &head.position_m[k]);
+            }
+        }
+        g += N;
+    }
+    let start = tail.start;
+    for (k, mut m) in tail.iter_mut().enumerate() {
+        let (f, t) = (*m.force_n, *m.torque_n_m);
+        step.apply(&mut m, &f, &t);
+        if let Some(mv) = moves {
+            moved |= mv.moved(start + k, m.position_m);
+        }
+    }
+    moved
+}
+
+/// The `N` entries of `s` from `g` on.
+#[inline(always)]
+fn group<const N: usize, T>(s: &[T], g: usize) -> &[T; N] {
+    s[g..g + N].try_into().expect("N entries")
+}
+
+/// The `N` entries of `s` from `g` on, mutable.
+#[inline(always)]
+fn group_mut<const N: usize, T>(s: &mut [T], g: usize) -> &mut [T; N] {
+    (&mut s[g..g + N]).try_into().expect("N entries")
+}
+
+/// The components of `N` vectors as three lanes.
+// Index loops over the lanes on purpose: the form LLVM turns into vector operations.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn load3<const N: usize>(a: &[Vector3<f64>; N]) -> [F64x<N>; 3] {
+    let mut out = [F64x([0.0; N]); 3];
+    for k in 0..N {
+        for d in 0..3 {
+            out[d].0[k] = a[k][d];
+        }
+    }
+    out
+}
+
+/// Three lanes written back as `N` vectors.
+// Index loops over the lanes on purpose: the form LLVM turns into vector operations.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn store3<const N: usize>(a: &mut [Vector3<f64>; N], v: &[F64x<N>; 3]) {
+    for k in 0..N {
+        for d in 0..3 {
+            a[k][d] = v[d].0[k];
+        }
+    }
+}
+
+impl VerletStep {
+    /// [`Self::apply`] for the `N` particles of `c` from `g` on, with their forces and
+    /// torques of `c`, in lanes. The rotation exp(theta/2) q takes the series and the Newton
+    /// renormalisation in every lane; a lane beyond either ([`EXP_SERIES_MAX_ANGLE_RAD`],
+    /// the square-root renormalisation) is turned again by the scalar [`rotate`] from its
+    /// old orientation, a lane with theta = 0 keeps its orientation (a select).
+    #[inline(always)]
+    fn apply_lanes<const N: usize>(&self, c: &mut MotionChunk, g: usize) {
+        let half = F64x::splat(self.half_s);
+        let h = F64x::splat(self.dt_s) * F64x(*group::<N, _>(c.mobility, g));
+        // Velocity Verlet half kick (SPEC.md section 4) and drift, as in `apply`: the
+        // translation, then the rotation (fewer values live at a time).
+        let sm = F64x(*group::<N, _>(c.inv_mass_per_kg, g)) * half;
+        let f = load3(group::<N, _>(c.force_n, g));
+        let vs = group_mut::<N, _>(c.velocity_m_s, g);
+        let mut v = load3(vs);
+        let mut dv = f;
+        for d in 0..3 {
+            dv[d] = f[d] * sm;
+        }
+        if self.close {
+            for d in 0..3 {
+                v[d] = v[d] + dv[d];
+            }
+        }
+        if self.open {
+            let xs = group_mut::<N, _>(c.position_m, g);
+            let mut x = load3(xs);
+            for d in 0..3 {
+                v[d] = v[d] + dv[d];
+                x[d] = x[d] + v[d] * h;
+            }
+            store3(xs, &x);
+        }
+        store3(vs, &v);
+        let si = F64x(*group::<N, _>(c.inv_inertia_per_kg_m2, g)) * half;
+        let t = load3(group::<N, _>(c.torque_n_m, g));
+        let ws = group_mut::<N, _>(c.angular_velocity_rad_s, g);
+        let mut w = load3(ws);
+        let mut dw = t;
+        for d in 0..3 {
+            dw[d] = t[d] * si;
+        }
+        if self.close {
+            for d in 0..3 {
+                w[d] = w[d] + dw[d];
+            }
+        }
+        if self.open {
+            let mut theta = w;
+            for d in 0..3 {
+                w[d] = w[d] + dw[d];
+                theta[d] = w[d] * h;
+            }
+            rotate_lanes(&theta, group_mut::<N, _>(c.orientation, g));
+        }
+        store3(ws, &w);
+    }
+}
+
+/// [`rotate`] of `N` orientations `q` by the rotation vectors `theta` (rad) in lanes, with
+/// the same operations as the scalar form (nalgebra's quaternion product and squared norms,
+/// written out in its order), `q` kept where theta = 0 as in [`VerletStep::apply`].
+// Index loops over the lanes on purpose: the form LLVM turns into vector operations.
+#[allow(clippy::needless_range_loop)]
+#[inline(always)]
+fn rotate_lanes<const N: usize>(theta: &[F64x<N>; 3], q: &mut [UnitQuaternion<f64>; N]) {
+    let [tx, ty, tz] = *theta;
+    let zero = F64x::splat(0.0);
+    let rest = tx.equal(zero) & ty.equal(zero) & tz.equal(zero);
+    // |theta|^2 as Vector3::norm_squared: (x^2 + y^2) + z^2.
+    let t2 = tx * tx + ty * ty + tz * tz;
+    let (rw, s) = half_angle_series(t2);
+    let (ri, rj, rk) = (tx * s, ty * s, tz * s);
+    let mut qc = [F64x([0.0; N]); 4];
+    for k in 0..N {
+        let c = &q[k].as_ref().coords;
+        for d in 0..4 {
+            qc[d].0[k] = c[d];
+        }
+    }
+    let [qi, qj, qk, qw] = qc;
+    // The Hamilton product r q (nalgebra's order of terms).
+    let pw = rw * qw - ri * qi - rj * qj - rk * qk;
+    let pi = rw * qi + ri * qw + rj * qk - rk * qj;
+    let pj = rw * qj - ri * qk + rj * qw + rk * qi;
+    let pk = rw * qk + ri * qj - rj * qi + rk * qw;
+    // |p|^2 as nalgebra's 4-vector dot product of the coordinates (i, j, k, w):
+    // (i^2 + k^2) + (j^2 + w^2).
+    let n2 = (pi * pi + pk * pk) + (pj * pj + pw * pw);
+    // One Newton step of 1/sqrt from 1, as in `rotate`.
+    let newton = F64x::splat(0.5) * (F64x::splat(3.0) - n2);
+    let p = [pi, pj, pk, pw];
+    let mut out = qc;
+    for d in 0..4 {
+        out[d] = F64x::select(rest, qc[d], p[d] * newton);
+    }
+    let series = t2.lt(F64x::splat(
+        EXP_SERIES_MAX_ANGLE_RAD * EXP_SERIES_MAX_ANGLE_RAD,
+    ));
+    let near = (n2 - F64x::splat(1.0))
+        .abs()
+        .lt(F64x::splat(NEWTON_NORMALISE_MAX_DEVIATION));
+    let scalar = !rest & !(series & near);
+    let lane = |c: &[F64x<N>; 4], k: usize| {
+        UnitQuaternion::new_unchecked(Quaternion::new(c[3].0[k], c[0].0[k], c[1].0[k], c[2].0[k]))
+    };
+    for k in 0..N {
+        q[k] = lane(&out, k);
+    }
+    if F64x::any(scalar) {
+        for k in 0..N {
+            if F64x::mask_lane(scalar, k) {
+                let theta_k = Vector3::new(tx.0[k], ty.0[k], tz.0[k]);
+                q[k] = rotate(&theta_k, &lane(&qc, k));
+            }
+        }
+    }
+}
+
 impl Particles {
     /// Spheres at rest with the given centres and radii and density (kg/m^3).
     pub fn new(centres_m: &[Vector3<f64>], radii_m: &[f64], density_kg_m3: f64) -> Self {
@@ -397,13 +618,8 @@ impl Particles {
     fn integrate(&mut self, dt_s: f64, close: bool, open: bool) {
         let step = VerletStep::new(dt_s, close, open);
         let (motion, _) = self.motion_mut();
-        for_each_chunk(motion, &|mut c: MotionChunk| {
-            for mut m in c.iter_mut() {
-                let (f, t) = (*m.force_n, *m.torque_n_m);
-                step.apply(&mut m, &f, &t);
-            }
-            false
-        });
+        let path = detected_path();
+        for_each_chunk(motion, &|c: MotionChunk| verlet_pass(path, &step, c, None));
     }
 
     /// The arrays of the velocity Verlet passes as one [`MotionChunk`] of all particles
@@ -468,17 +684,25 @@ pub const EXP_SERIES_MAX_ANGLE_RAD: f64 = 1e-2;
 pub fn rotation_quaternion(theta: &Vector3<f64>) -> Quaternion<f64> {
     let t2 = theta.norm_squared();
     let (c, s) = if t2 < EXP_SERIES_MAX_ANGLE_RAD * EXP_SERIES_MAX_ANGLE_RAD {
-        // cos(a/2) = 1 - a^2/8 + a^4/384 - ..., sin(a/2)/a = 1/2 - a^2/48 + a^4/3840 - ...
-        (
-            1.0 - t2 * (1.0 / 8.0 - t2 * (1.0 / 384.0)),
-            0.5 - t2 * (1.0 / 48.0 - t2 * (1.0 / 3840.0)),
-        )
+        half_angle_series(t2)
     } else {
         let a = t2.sqrt();
         let (sin, cos) = (0.5 * a).sin_cos();
         (cos, sin / a)
     };
     Quaternion::new(c, theta.x * s, theta.y * s, theta.z * s)
+}
+
+/// The series of cos(a/2) and sin(a/2)/a in `t2` = a^2 through the a^4 terms, per lane
+/// (one definition for the scalar and the lane passes).
+#[inline(always)]
+fn half_angle_series<L: Lane>(t2: L) -> (L, L) {
+    // cos(a/2) = 1 - a^2/8 + a^4/384 - ..., sin(a/2)/a = 1/2 - a^2/48 + a^4/3840 - ...
+    let k = L::splat;
+    (
+        k(1.0) - t2 * (k(1.0 / 8.0) - t2 * k(1.0 / 384.0)),
+        k(0.5) - t2 * (k(1.0 / 48.0) - t2 * k(1.0 / 3840.0)),
+    )
 }
 
 /// Deviations |q|^2 - 1 below which [`rotate`] renormalises by one Newton step of
@@ -545,6 +769,82 @@ mod tests {
             let mut fused = particles(n);
             fused.full_kick_drift(dt);
             assert_eq!(fused, separate, "{} particles", 4 * n);
+        }
+    }
+
+    /// The bits of every particle's position, velocity, angular velocity and orientation.
+    fn motion_bits(p: &Particles) -> Vec<u64> {
+        let mut bits = Vec::new();
+        for k in 0..p.len() {
+            for v in [
+                &p.position_m[k],
+                &p.velocity_m_s[k],
+                &p.angular_velocity_rad_s[k],
+            ] {
+                bits.extend(v.iter().map(|c| c.to_bits()));
+            }
+            bits.extend(p.orientation[k].as_ref().coords.iter().map(|c| c.to_bits()));
+        }
+        bits
+    }
+
+    /// The lane passes of every compiled path the CPU has (lanes of 4 and 8) give the bits
+    /// of the scalar [`VerletStep::apply`] particle by particle, for each combination of
+    /// half kicks and drift, on particles that take every branch of the scalar rotation:
+    /// the series, the closed form (|w dt| above 1e-2 rad), the square-root
+    /// renormalisation (an orientation 1e-6 off unit), no rotation (held particles and a
+    /// free one at rest, with a -0.0 spin component), and a remainder of particles after
+    /// the last full lane. Catches a lane operation in another order than nalgebra's (the
+    /// squared norm summed (i^2 + j^2) + (k^2 + w^2), a product term moved), a lane that
+    /// misses its scalar fallback, or a fused multiply-add on one path.
+    #[test]
+    fn lane_passes_give_the_scalar_bits() {
+        let dt = 2.29e-4;
+        let mut p = particles(13);
+        let n = 51;
+        for v in [
+            &mut p.position_m,
+            &mut p.initial_position_m,
+            &mut p.velocity_m_s,
+            &mut p.angular_velocity_rad_s,
+            &mut p.torque_n_m,
+            &mut p.external_force_n,
+            &mut p.external_torque_n_m,
+        ] {
+            v.truncate(n);
+        }
+        p.force_n.truncate(n);
+        p.orientation.truncate(n);
+        p.radius_m.truncate(n);
+        p.mass_kg.truncate(n);
+        p.inertia_kg_m2.truncate(n);
+        p.constraint.truncate(n);
+        for k in 0..n {
+            // Angular velocities from 1e-3 to about 1e3 rad/s: |w dt| from 2e-7 to 0.4 rad.
+            let scale = 10f64.powf((k % 7) as f64 - 3.0) * (1.0 + 0.01 * k as f64);
+            p.angular_velocity_rad_s[k] *= scale;
+        }
+        p.angular_velocity_rad_s[4] = Vector3::new(0.0, -0.0, 0.0);
+        p.torque_n_m[4] = Vector3::zeros();
+        p.orientation[8] = UnitQuaternion::new_unchecked(p.orientation[8].as_ref() * (1.0 + 1e-6));
+        p.refresh_motion_factors();
+        for (close, open) in [(true, true), (true, false), (false, true)] {
+            let step = VerletStep::new(dt, close, open);
+            let mut scalar = p.clone();
+            for mut m in scalar.motion_mut().0.iter_mut() {
+                let (f, t) = (*m.force_n, *m.torque_n_m);
+                step.apply(&mut m, &f, &t);
+            }
+            assert_ne!(motion_bits(&scalar), motion_bits(&p));
+            for path in KernelPath::supported() {
+                let mut lanes = p.clone();
+                verlet_pass(path, &step, lanes.motion_mut().0, None);
+                assert_eq!(
+                    motion_bits(&lanes),
+                    motion_bits(&scalar),
+                    "{path:?}, close {close}, open {open}"
+                );
+            }
         }
     }
 

@@ -21,7 +21,8 @@ use super::contact::{
 };
 use super::neighbor::{Moves, NeighborList, PairAdjacency};
 use super::particles::{
-    for_each_chunk, Constraint, MotionChunk, ParticleConstants, Particles, Split, VerletStep,
+    for_each_chunk, verlet_pass, Constraint, MotionChunk, ParticleConstants, Particles, Split,
+    VerletStep,
 };
 use super::platen::{PlatenPath, PlatenPlanes, PlatenSide, Platens};
 use super::{ModelError, Params};
@@ -796,8 +797,9 @@ impl World {
         );
     }
 
-    /// Chooses the compiled bond kernel (`None`: the fastest one the CPU has, the default),
-    /// for benchmarks and tests; every path gives the same bits. Not state.
+    /// Chooses the compiled bond kernel and particle pass (`None`: the fastest one the CPU
+    /// has, the default), for benchmarks and tests; every path gives the same bits. Not
+    /// state.
     pub fn set_bond_kernel_path(&mut self, path: Option<KernelPath>) {
         self.bond_kernel.set_path(path);
     }
@@ -1010,6 +1012,7 @@ impl World {
             moves: self.neighbors.moves(),
             verlet,
             h_verlet: verlet.map_or(0.0, |v| v.dt_s()),
+            path: self.bond_kernel.path(),
         };
         let moved = for_each_chunk(chunk, &|c: PassChunk| pass.run(c));
         self.neighbors_moved = verlet.filter(|v| v.drifts()).map(|_| moved);
@@ -1611,6 +1614,9 @@ struct ParticlePass<'a> {
     verlet: Option<VerletStep>,
     /// The Verlet step (s) of `verlet`.
     h_verlet: f64,
+    /// The compiled lane width and instruction set of the Verlet passes (the bond
+    /// kernel's).
+    path: KernelPath,
 }
 
 /// [`ParticlePass::run_with`] completes the forces only.
@@ -1646,17 +1652,16 @@ impl ParticlePass<'_> {
     }
 
     /// The pass with the Verlet mode `MODE` ([`NO_VERLET`], [`KICK`], [`KICK_DRIFT`]), with
-    /// or without touching pairs (`PAIRS`) and global damping (`DAMPED`).
+    /// or without touching pairs (`PAIRS`) and global damping (`DAMPED`): the forces
+    /// completed particle by particle (only the platen candidates without pairs and
+    /// damping), then the Verlet passes in lanes of particles ([`verlet_pass`]).
     #[inline(always)]
     fn run_with<const MODE: u8, const PAIRS: bool, const DAMPED: bool>(
         &self,
         c: PassChunk,
     ) -> bool {
         let damping = self.params.global_damping_per_s;
-        let verlet =
-            (MODE != NO_VERLET).then(|| VerletStep::new(self.h_verlet, true, MODE == KICK_DRIFT));
         let consts = &self.consts;
-        let (b, t) = (PlatenSide::Bottom, PlatenSide::Top);
         let PassChunk {
             mut motion,
             bottom_history_m,
@@ -1665,83 +1670,119 @@ impl ParticlePass<'_> {
             platen_sums,
         } = c;
         let start = motion.start;
-        let mut moved = false;
-        let mut next = 0;
-        for (k, mut m) in motion.iter_mut().enumerate() {
-            let i = start + k;
-            let (mut force, mut torque) = (*m.force_n, *m.torque_n_m);
-            // Whether anything was added (else the accumulators keep their values as are).
-            let mut added = false;
-            if let (true, Some((adjacency, touching, pair_forces))) = (PAIRS, self.pairs) {
-                for &e in adjacency.of(i) {
-                    let pk = (e >> 1) as usize;
-                    if !touching[pk] {
-                        continue;
+        if PAIRS || DAMPED {
+            let mut next = 0;
+            for (k, m) in motion.iter_mut().enumerate() {
+                let i = start + k;
+                let (mut force, mut torque) = (*m.force_n, *m.torque_n_m);
+                // Whether anything was added (else the accumulators keep their values).
+                let mut added = false;
+                if let (true, Some((adjacency, touching, pair_forces))) = (PAIRS, self.pairs) {
+                    for &e in adjacency.of(i) {
+                        let pk = (e >> 1) as usize;
+                        if !touching[pk] {
+                            continue;
+                        }
+                        let f = &pair_forces[pk];
+                        if e & 1 == 1 {
+                            force += f.force_on_j_n;
+                            torque += f.torque_on_j_n_m;
+                        } else {
+                            force -= f.force_on_j_n;
+                            torque += f.torque_on_i_n_m;
+                        }
+                        added = true;
                     }
-                    let f = &pair_forces[pk];
-                    if e & 1 == 1 {
-                        force += f.force_on_j_n;
-                        torque += f.torque_on_j_n_m;
-                    } else {
-                        force -= f.force_on_j_n;
-                        torque += f.torque_on_i_n_m;
-                    }
+                }
+                let (v, w) = (&*m.velocity_m_s, &*m.angular_velocity_rad_s);
+                if candidates.get(next).is_some_and(|&c| c as usize == i) {
+                    let histories = [&mut bottom_history_m[k], &mut top_history_m[k]];
+                    let kinematics = (m.position_m.z, v, w);
+                    let sum = &mut platen_sums[next];
+                    added |=
+                        self.platen_loads(i, kinematics, histories, sum, &mut force, &mut torque);
+                    next += 1;
+                }
+                if DAMPED && consts.constraint[i] == Constraint::Free {
+                    // Only free particles: held ones move with the platens, and their
+                    // reaction must not include an artificial drag.
+                    force -= v * (damping * consts.mass_kg[i]);
+                    torque -= w * (damping * consts.inertia_kg_m2[i]);
                     added = true;
                 }
-            }
-            if candidates.get(next).is_some_and(|&c| c as usize == i) {
-                let (r, mass) = (consts.radius_m[i], consts.mass_kg[i]);
-                let pair = platen_contact_pair(self.mat, self.params, r, mass);
-                let (v, w) = (&*m.velocity_m_s, &*m.angular_velocity_rad_s);
-                let z = m.position_m.z;
-                let sum = &mut platen_sums[next];
-                // Each side a constant at its call (the matches on it fold away).
-                for (side, history) in [(b, &mut bottom_history_m[k]), (t, &mut top_history_m[k])] {
-                    let overlap = self.planes.overlap_m(side, z, r);
-                    sum.overlap_m[side as usize] = overlap;
-                    if overlap > 0.0 {
-                        let (f, tq) = platen_contact_load(
-                            &pair,
-                            &self.planes,
-                            side,
-                            r,
-                            v,
-                            w,
-                            overlap,
-                            history,
-                            self.h,
-                        );
-                        force += f.force_on_2_n;
-                        torque += tq;
-                        added = true;
-                        sum.reaction_n[side as usize] = side.normal().z * f.force_on_2_n.z;
-                    } else if *history != Vector3::zeros() {
-                        // The history is reset when a contact ends (written only if non-zero).
-                        *history = Vector3::zeros();
-                    }
+                if added {
+                    *m.force_n = force;
+                    *m.torque_n_m = torque;
                 }
-                next += 1;
             }
-            if DAMPED && consts.constraint[i] == Constraint::Free {
-                // Only free particles: held ones move with the platens, and their reaction
-                // must not include an artificial drag.
-                let (v, w) = (&*m.velocity_m_s, &*m.angular_velocity_rad_s);
-                force -= v * (damping * consts.mass_kg[i]);
-                torque -= w * (damping * consts.inertia_kg_m2[i]);
-                added = true;
-            }
-            if added {
-                *m.force_n = force;
-                *m.torque_n_m = torque;
-            }
-            if let Some(step) = &verlet {
-                step.apply(&mut m, &force, &torque);
-                if MODE == KICK_DRIFT {
-                    moved |= self.moves.moved(i, m.position_m);
+        } else {
+            for (&ci, sum) in candidates.iter().zip(platen_sums.iter_mut()) {
+                let i = ci as usize;
+                let k = i - start;
+                let (mut force, mut torque) = (motion.force_n[k], motion.torque_n_m[k]);
+                let v = &motion.velocity_m_s[k];
+                let w = &motion.angular_velocity_rad_s[k];
+                let kinematics = (motion.position_m[k].z, v, w);
+                let histories = [&mut bottom_history_m[k], &mut top_history_m[k]];
+                if self.platen_loads(i, kinematics, histories, sum, &mut force, &mut torque) {
+                    motion.force_n[k] = force;
+                    motion.torque_n_m[k] = torque;
                 }
             }
         }
-        moved
+        if MODE == NO_VERLET {
+            return false;
+        }
+        let step = VerletStep::new(self.h_verlet, true, MODE == KICK_DRIFT);
+        let moves = (MODE == KICK_DRIFT).then_some(&self.moves);
+        verlet_pass(self.path, &step, motion, moves)
+    }
+
+    /// The contacts of particle `i` (at height `z` (m), velocity `v`, angular velocity `w`)
+    /// with both platens, bottom first, added to `force` and `torque`; `histories` are its
+    /// tangential histories with each (reset where a contact has ended), `sum` its reaction
+    /// terms. Returns whether a contact added anything.
+    #[inline(always)]
+    fn platen_loads(
+        &self,
+        i: usize,
+        (z, v, w): (f64, &Vector3<f64>, &Vector3<f64>),
+        histories: [&mut Vector3<f64>; 2],
+        sum: &mut PlatenSum,
+        force: &mut Vector3<f64>,
+        torque: &mut Vector3<f64>,
+    ) -> bool {
+        let consts = &self.consts;
+        let (r, mass) = (consts.radius_m[i], consts.mass_kg[i]);
+        let pair = platen_contact_pair(self.mat, self.params, r, mass);
+        let [bottom, top] = histories;
+        let mut added = false;
+        // Each side a constant at its call (the matches on it fold away).
+        for (side, history) in [(PlatenSide::Bottom, bottom), (PlatenSide::Top, top)] {
+            let overlap = self.planes.overlap_m(side, z, r);
+            sum.overlap_m[side as usize] = overlap;
+            if overlap > 0.0 {
+                let (f, tq) = platen_contact_load(
+                    &pair,
+                    &self.planes,
+                    side,
+                    r,
+                    v,
+                    w,
+                    overlap,
+                    history,
+                    self.h,
+                );
+                *force += f.force_on_2_n;
+                *torque += tq;
+                added = true;
+                sum.reaction_n[side as usize] = side.normal().z * f.force_on_2_n.z;
+            } else if *history != Vector3::zeros() {
+                // The history is reset when a contact ends (written only if non-zero).
+                *history = Vector3::zeros();
+            }
+        }
+        added
     }
 }
 
