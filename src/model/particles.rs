@@ -794,9 +794,11 @@ mod tests {
     /// the series, the closed form (|w dt| above 1e-2 rad), the square-root
     /// renormalisation (an orientation 1e-6 off unit), no rotation (held particles and a
     /// free one at rest, with a -0.0 spin component), and a remainder of particles after
-    /// the last full lane. Catches a lane operation in another order than nalgebra's (the
-    /// squared norm summed (i^2 + j^2) + (k^2 + w^2), a product term moved), a lane that
-    /// misses its scalar fallback, or a fused multiply-add on one path.
+    /// the last full lane. Meant to catch a lane operation in another order than
+    /// nalgebra's (the squared norm summed (i^2 + j^2) + (k^2 + w^2), a product term
+    /// moved), a lane that misses its scalar fallback, or a fused multiply-add on one path
+    /// (the first of these breaks was not run to the end: the rebuild did not finish in
+    /// time).
     #[test]
     fn lane_passes_give_the_scalar_bits() {
         let dt = 2.29e-4;
