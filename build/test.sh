@@ -21,9 +21,13 @@ step "cargo fmt --check"
 cargo fmt --check
 
 # The FMU's library must not depend directly on what only the harness and the study use
-# (issue 9: they made the cdylib's tree 173 crates instead of 78); those live in tools/.
+# (issue 9: they made the cdylib's tree 173 crates instead of 78); those live in tools/. The
+# direct dependencies of the FMU's crate and of sparse_faer (the workspace's crate it links,
+# faer behind non-generic functions) are checked.
 step "direct dependencies of the FMU's library"
-direct=$(cargo tree -p agglomerate_fmu -e normal --depth 1 --prefix none | awk 'NR > 1 { print $1 }')
+direct=$(for crate in agglomerate_fmu sparse_faer; do
+    cargo tree -p "$crate" -e normal --depth 1 --prefix none | awk 'NR > 1 { print $1 }'
+done)
 echo $direct
 tools=$(printf '%s\n' $direct | grep -xE 'fmi|fmi-sys|plotters|xmlparser|log|strsim|tempfile' || true)
 if [ -n "$tools" ]; then

@@ -148,11 +148,7 @@ mod tests {
 
     /// Stored values of faer's Cholesky factor of the grid's pattern under `order`.
     fn fill(adj: &[Vec<usize>], order: &[usize]) -> usize {
-        use faer::perm::PermRef;
-        use faer::sparse::linalg::cholesky::{
-            factorize_symbolic_cholesky, CholeskySymbolicParams, SymmetricOrdering,
-        };
-        use faer::sparse::SymbolicSparseColMatRef;
+        use sparse_faer::{LdltOrdering, LdltSymbolic, Pattern};
         let n = adj.len();
         // Lower triangle with the diagonal, rows sorted.
         let (mut col_ptr, mut row_idx) = (vec![0], Vec::new());
@@ -163,25 +159,22 @@ mod tests {
             row_idx.extend(rows);
             col_ptr.push(row_idx.len());
         }
-        let sym = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
         let mut inv = vec![0; order.len()];
         for (i, &v) in order.iter().enumerate() {
             inv[v] = i;
         }
         // An empty order: faer's AMD.
         let ordering = if order.is_empty() {
-            SymmetricOrdering::Amd
+            LdltOrdering::Amd
         } else {
-            SymmetricOrdering::Custom(PermRef::new_checked(order, &inv, n))
+            LdltOrdering::Custom {
+                forward: order,
+                inverse: &inv,
+            }
         };
-        factorize_symbolic_cholesky(
-            sym,
-            faer::Side::Lower,
-            ordering,
-            CholeskySymbolicParams::default(),
-        )
-        .unwrap()
-        .len_val()
+        LdltSymbolic::try_new(Pattern::new(n, &col_ptr, &row_idx), ordering)
+            .unwrap()
+            .len_val()
     }
 
     /// On a 14^3 grid at its integer coordinates (x fastest, z slowest): every node is

@@ -69,24 +69,11 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
-use faer::dyn_stack::StackReq;
-use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
-use faer::sparse::linalg::cholesky::{
-    factorize_symbolic_cholesky, CholeskySymbolicParams, LdltRef, SymbolicCholesky,
-    SymmetricOrdering,
-};
-use faer::sparse::linalg::lu::{
-    factorize_symbolic_lu, LuRef, LuSymbolicParams, NumericLu, SymbolicLu,
-};
-use faer::sparse::linalg::SupernodalThreshold;
-use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{Conj, MatMut, Par, Side};
+use sparse_faer::{LdltOrdering, LdltSymbolic, LuNumeric, LuSymbolic, Pattern};
 
 use super::gmres::Gmres;
 use super::ordering::nested_dissection;
 use super::{QuasiStaticReport, REGULARISATION};
-use faer::perm::PermRef;
 
 /// out = K x for K in compressed sparse columns.
 fn csc_mul(col_ptr: &[usize], row_idx: &[usize], values: &[f64], x: &[f64], out: &mut [f64]) {
@@ -121,8 +108,9 @@ pub struct BlockLu {
     values: Vec<f64>,
     /// The method for this pattern (module docs).
     method: Method,
-    symbolic: Option<SymbolicLu<usize>>,
-    numeric: NumericLu<usize, f64>,
+    /// The symbolic LU of K's pattern, with its work buffers.
+    symbolic: Option<LuSymbolic>,
+    numeric: LuNumeric,
     /// A valid numeric LU of `values` is in `numeric`.
     lu_valid: bool,
     /// A valid factorisation (LU, or LDL^T of the symmetric part) is kept.
@@ -136,13 +124,12 @@ pub struct BlockLu {
     /// GMRES iterations beyond `fresh_iterations` per solve since then (the cost of the
     /// staleness, [`STALE_ITERATIONS`]).
     stale_iterations: usize,
-    factor_scratch: Option<MemBuffer>,
-    solve_scratch: Option<MemBuffer>,
     /// Lower triangle of S = (K + K^T) / 2, compressed sparse columns (iterative method).
     sym_col_ptr: Vec<usize>,
     sym_row_idx: Vec<usize>,
     sym_values: Vec<f64>,
-    chol_symbolic: Option<SymbolicCholesky<usize>>,
+    /// The symbolic LDL^T of S's pattern, with its work buffer.
+    chol_symbolic: Option<LdltSymbolic>,
     /// LDL^T factor values of S (faer's supernodal layout), in single precision
     /// ([`SINGLE_PRECISION_FACTOR`]) or, when that factorisation fails, in double (the
     /// other vector then empty).
@@ -153,7 +140,6 @@ pub struct BlockLu {
     /// S and a preconditioned vector in single precision (work buffers).
     sym_values32: Vec<f32>,
     work32: Vec<f32>,
-    chol_scratch: Option<MemBuffer>,
     /// Solution buffer of GMRES.
     x: Vec<f64>,
     gmres: Gmres,
@@ -300,15 +286,13 @@ impl Default for BlockLu {
             values: Vec::new(),
             method: Method::Lu,
             symbolic: None,
-            numeric: NumericLu::new(),
+            numeric: LuNumeric::default(),
             lu_valid: false,
             factored: false,
             ldlt_valid: false,
             ldlt_current: false,
             fresh_iterations: None,
             stale_iterations: 0,
-            factor_scratch: None,
-            solve_scratch: None,
             sym_col_ptr: Vec::new(),
             sym_row_idx: Vec::new(),
             sym_values: Vec::new(),
@@ -318,7 +302,6 @@ impl Default for BlockLu {
             single: false,
             sym_values32: Vec::new(),
             work32: Vec::new(),
-            chol_scratch: None,
             x: Vec::new(),
             gmres: Gmres::default(),
             stats: SolverStats::default(),
@@ -336,7 +319,7 @@ impl Default for BlockLu {
 /// the cube's tangent (546 unknowns): 2.5-2.7 ms per numeric factorisation against 9-10 ms
 /// with faer's automatic choice and 15 ms simplicial; no measurable difference on
 /// spherical_random (720 unknowns).
-const SUPERNODAL: SupernodalThreshold = SupernodalThreshold::FORCE_SUPERNODAL;
+const FORCE_SUPERNODAL: bool = true;
 
 impl BlockLu {
     /// Sets the block pattern: the diagonal of `n_blocks` and both blocks of every pair
@@ -609,20 +592,11 @@ impl BlockLu {
     /// LU of K (symbolic on the first call for a pattern).
     fn factor_lu(&mut self, report: &mut QuasiStaticReport) -> bool {
         let n = 6 * self.n_blocks;
-        let sym = SymbolicSparseColMatRef::new_checked(n, n, &self.col_ptr, None, &self.row_idx);
+        let sym = Pattern::new(n, &self.col_ptr, &self.row_idx);
         if self.symbolic.is_none() {
             let t0 = Instant::now();
-            let params = LuSymbolicParams {
-                supernodal_flop_ratio_threshold: SUPERNODAL,
-                ..Default::default()
-            };
-            match factorize_symbolic_lu(sym, params) {
+            match LuSymbolic::try_new(sym, FORCE_SUPERNODAL) {
                 Ok(s) => {
-                    self.factor_scratch = Some(MemBuffer::new(
-                        s.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
-                    ));
-                    self.solve_scratch =
-                        Some(MemBuffer::new(s.solve_in_place_scratch::<f64>(1, Par::Seq)));
                     self.symbolic = Some(s);
                     report.symbolic_factorizations += 1;
                     self.stats.symbolic_time_s += t0.elapsed().as_secs_f64();
@@ -630,20 +604,11 @@ impl BlockLu {
                 Err(_) => return false,
             }
         }
-        let (Some(symbolic), Some(scratch)) = (&self.symbolic, &mut self.factor_scratch) else {
+        let Some(symbolic) = &mut self.symbolic else {
             return false;
         };
-        let mat = SparseColMatRef::new(sym, &self.values);
         let t0 = Instant::now();
-        self.lu_valid = symbolic
-            .factorize_numeric_lu(
-                &mut self.numeric,
-                mat,
-                Par::Seq,
-                MemStack::new(scratch),
-                Default::default(),
-            )
-            .is_ok();
+        self.lu_valid = symbolic.factorize(&mut self.numeric, sym, &self.values);
         report.factorizations += 1;
         report.factorization_time_s += t0.elapsed().as_secs_f64();
         self.lu_valid
@@ -653,8 +618,7 @@ impl BlockLu {
     /// double precision when `double`; false on a zero pivot.
     fn factor_ldlt(&mut self, report: &mut QuasiStaticReport, double: bool) -> bool {
         let n = 6 * self.n_blocks;
-        let sym =
-            SymbolicSparseColMatRef::new_checked(n, n, &self.sym_col_ptr, None, &self.sym_row_idx);
+        let sym = Pattern::new(n, &self.sym_col_ptr, &self.sym_row_idx);
         if self.chol_symbolic.is_none() {
             let t0 = Instant::now();
             // Nested dissection of the block graph, each block's 6 unknowns together.
@@ -676,24 +640,14 @@ impl BlockLu {
                 }
             }
             let ordering = match ordering {
-                Ordering::Amd => SymmetricOrdering::Amd,
-                Ordering::NestedDissection => {
-                    SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n))
-                }
+                Ordering::Amd => LdltOrdering::Amd,
+                Ordering::NestedDissection => LdltOrdering::Custom {
+                    forward: &fwd,
+                    inverse: &inv,
+                },
             };
-            match factorize_symbolic_cholesky(
-                sym,
-                Side::Lower,
-                ordering,
-                CholeskySymbolicParams::default(),
-            ) {
+            match LdltSymbolic::try_new(sym, ordering) {
                 Ok(c) => {
-                    self.chol_scratch = Some(MemBuffer::new(StackReq::any_of(&[
-                        c.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
-                        c.solve_in_place_scratch::<f64>(1, Par::Seq),
-                        c.factorize_numeric_ldlt_scratch::<f32>(Par::Seq, Default::default()),
-                        c.solve_in_place_scratch::<f32>(1, Par::Seq),
-                    ])));
                     self.chol_values = Vec::new();
                     self.chol_values32 = Vec::new();
                     self.stats.ldlt_factor_values = c.len_val();
@@ -704,7 +658,7 @@ impl BlockLu {
                 Err(_) => return false,
             }
         }
-        let (Some(symbolic), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
+        let Some(symbolic) = &mut self.chol_symbolic else {
             return false;
         };
         self.stats.ldlt_factorizations += 1;
@@ -715,13 +669,8 @@ impl BlockLu {
             self.sym_values32.clear();
             self.sym_values32
                 .extend(self.sym_values.iter().map(|&v| v as f32));
-            numeric_ldlt(
-                symbolic,
-                sym,
-                &self.sym_values32,
-                &mut self.chol_values32,
-                scratch,
-            ) && self.chol_values32.iter().all(|v| v.is_finite())
+            symbolic.factorize_f32(sym, &self.sym_values32, &mut self.chol_values32)
+                && self.chol_values32.iter().all(|v| v.is_finite())
         };
         self.single = single;
         let ok = if single {
@@ -729,13 +678,7 @@ impl BlockLu {
             true
         } else {
             self.chol_values32 = Vec::new();
-            numeric_ldlt(
-                symbolic,
-                sym,
-                &self.sym_values,
-                &mut self.chol_values,
-                scratch,
-            )
+            symbolic.factorize_f64(sym, &self.sym_values, &mut self.chol_values)
         };
         report.factorizations += 1;
         report.factorization_time_s += t0.elapsed().as_secs_f64();
@@ -752,12 +695,11 @@ impl BlockLu {
         max_iters: usize,
     ) -> bool {
         let n = rhs.len();
-        let (Some(cs), Some(scratch)) = (&self.chol_symbolic, &mut self.chol_scratch) else {
+        let Some(cs) = &mut self.chol_symbolic else {
             return false;
         };
         let single = self.single;
-        let ldlt = (!single).then(|| LdltRef::new(cs, &self.chol_values));
-        let ldlt32 = single.then(|| LdltRef::new(cs, &self.chol_values32));
+        let (chol_values, chol_values32) = (&self.chol_values, &self.chol_values32);
         let work32 = &mut self.work32;
         work32.resize(if single { n } else { 0 }, 0.0);
         let (col_ptr, row_idx, values) = (&self.col_ptr, &self.row_idx, &self.values);
@@ -768,28 +710,18 @@ impl BlockLu {
             |x, out| csc_mul(col_ptr, row_idx, values, x, out),
             |v| {
                 let t0 = Instant::now();
-                if let Some(ldlt) = &ldlt32 {
+                if single {
                     // M^-1 v with the single-precision factor; GMRES stays in double and
                     // keeps z = M^-1 v as computed (module docs).
                     for (w, &x) in work32.iter_mut().zip(v.iter()) {
                         *w = x as f32;
                     }
-                    ldlt.solve_in_place_with_conj(
-                        Conj::No,
-                        MatMut::from_column_major_slice_mut(work32, n, 1),
-                        Par::Seq,
-                        MemStack::new(scratch),
-                    );
+                    cs.solve_in_place_f32(chol_values32, work32);
                     for (x, &w) in v.iter_mut().zip(work32.iter()) {
                         *x = f64::from(w);
                     }
-                } else if let Some(ldlt) = &ldlt {
-                    ldlt.solve_in_place_with_conj(
-                        Conj::No,
-                        MatMut::from_column_major_slice_mut(v, n, 1),
-                        Par::Seq,
-                        MemStack::new(scratch),
-                    );
+                } else {
+                    cs.solve_in_place_f64(chol_values, v);
                 }
                 precond_s += t0.elapsed().as_secs_f64();
             },
@@ -882,17 +814,10 @@ impl BlockLu {
                 return false;
             }
         }
-        let (Some(symbolic), Some(scratch)) = (&self.symbolic, &mut self.solve_scratch) else {
+        let Some(symbolic) = &mut self.symbolic else {
             return false;
         };
-        let n = rhs.len();
-        let lu = LuRef::new_unchecked(symbolic, &self.numeric);
-        lu.solve_in_place_with_conj(
-            Conj::No,
-            MatMut::from_column_major_slice_mut(rhs, n, 1),
-            Par::Seq,
-            MemStack::new(scratch),
-        );
+        symbolic.solve_in_place(&self.numeric, rhs);
         true
     }
 
@@ -977,31 +902,6 @@ fn contact_block(c: &[f64; 36], a: usize, b: usize) -> f64 {
     } else {
         ba
     }
-}
-
-/// The numeric LDL^T (faer, sequential, no regularisation) of the lower triangle `values`
-/// of pattern `sym` into `out` (resized to the symbolic factor's length), in the precision
-/// of `T` (f64, or f32 for the single-precision preconditioner). False if faer reports a
-/// zero pivot.
-fn numeric_ldlt<T: faer::traits::ComplexField>(
-    symbolic: &SymbolicCholesky<usize>,
-    sym: SymbolicSparseColMatRef<'_, usize>,
-    values: &[T],
-    out: &mut Vec<T>,
-    scratch: &mut MemBuffer,
-) -> bool {
-    out.resize(symbolic.len_val(), T::zero_impl());
-    symbolic
-        .factorize_numeric_ldlt(
-            out,
-            SparseColMatRef::new(sym, values),
-            Side::Lower,
-            LdltRegularization::default(),
-            Par::Seq,
-            MemStack::new(scratch),
-            Default::default(),
-        )
-        .is_ok()
 }
 
 /// A trial increment away from equilibrium for `n_free` free particles (translations up to
