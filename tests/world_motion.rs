@@ -117,6 +117,40 @@ fn constant_force_and_torque_on_a_free_sphere() {
     assert!((got_ke - ke).abs() < 1e-9 * ke, "{got_ke} vs {ke}");
 }
 
+/// A constant external force and torque with no zero component, F = (1, -2, 3) 1e-7 N and
+/// T = (1, 2, -1) 1e-12 N m, on a free sphere (no gravity): v = F t / m and w = T t / I in
+/// every component (a sphere's inertia is isotropic, so w does not depend on the
+/// orientation), 1e-9 relative as above. Catches a force reset that takes such loads for
+/// none (the test for "no external loads" on the bits of each component, inverted, skips
+/// exactly the loads whose components are all non-zero; the tests above have zeros).
+#[test]
+fn a_load_without_zero_components_is_applied() {
+    let params = Params::default();
+    let mut w = lone_sphere(&params);
+    let f = Vector3::new(1e-7, -2e-7, 3e-7);
+    let tq = Vector3::new(1e-12, 2e-12, -1e-12);
+    w.particles_mut().external_force_n[0] = f;
+    w.particles_mut().external_torque_n_m[0] = tq;
+    w.evaluate_forces();
+    let t = 1e-3;
+    w.advance(t, &HOLD).unwrap();
+    let p = w.particles();
+    let (v, omega) = (f * (t / mass()), tq * (t / inertia()));
+    for k in 0..3 {
+        let (gv, gw) = (p.velocity_m_s[0][k], p.angular_velocity_rad_s[0][k]);
+        assert!(
+            (gv - v[k]).abs() < 1e-9 * v[k].abs(),
+            "v[{k}] {gv} vs {}",
+            v[k]
+        );
+        assert!(
+            (gw - omega[k]).abs() < 1e-9 * omega[k].abs(),
+            "w[{k}] {gw} vs {}",
+            omega[k]
+        );
+    }
+}
+
 /// A sphere held by the top platen moves with it: after a ramp to u over D its centre is
 /// at z0 - u and its velocity is -(u / D) e_z (SPEC.md section 4: held particles follow
 /// the platen, the commanded displacement pointing down). Exact up to rounding (1e-12).
