@@ -435,9 +435,10 @@ mod tests {
     /// The staleness test: a particle that has moved more than skin / 2 from its position
     /// at the last build (0.2 mm for a 0.4 mm skin; 0.21 mm and 0.19 mm tried, along a
     /// diagonal) makes the list stale, on the serial and the parallel path of `any_moved`
-    /// and in `moved`; `update` rebuilds then (and only then, or for another particle
-    /// count). Catches a threshold of skin or skin / 4, a distance of the sum of the
-    /// positions, a staleness test that always or never fires.
+    /// and in `moved`, but a move of exactly skin / 2 does not; `update` rebuilds then (and
+    /// only then, or for another particle count). Catches a threshold of skin or skin / 4,
+    /// a distance of the sum of the positions, a staleness test that always or never
+    /// fires, a test of "at least" skin / 2 instead of "more than".
     #[test]
     fn the_list_is_stale_once_a_particle_has_moved_half_the_skin() {
         let skin = 0.4e-3;
@@ -450,6 +451,12 @@ mod tests {
             assert!(nl.update(&pos, &radii));
             assert_eq!(nl.rebuilds, 1);
             assert!(!nl.update(&pos, &radii));
+            // Exactly skin / 2 (along x from x = 0: the squared distance is (skin / 2)^2
+            // bit for bit) is not more than skin / 2: not stale.
+            let mut half = pos.clone();
+            half[0].x += 0.5 * skin;
+            assert!(!nl.moves().any_moved(&half), "{n} particles, skin / 2");
+            assert!(!nl.moves().moved(0, &half[0]));
             let diagonal = Vector3::new(1.0, -2.0, 2.0) / 3.0;
             for (step, stale) in [(0.19e-3, false), (0.21e-3, true)] {
                 let mut moved = pos.clone();
