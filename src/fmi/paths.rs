@@ -56,19 +56,29 @@ pub fn current_dir(name: &str) -> Result<PathBuf, String> {
 mod tests {
     use super::*;
 
-    /// Two fresh folders, "cwd" and "resources", under the system temp folder.
-    fn folders(tag: &str) -> (PathBuf, PathBuf) {
+    /// Removes a test's folders when it goes out of scope (also when the test fails).
+    struct Cleanup(PathBuf);
+
+    impl Drop for Cleanup {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_dir_all(&self.0);
+        }
+    }
+
+    /// Two fresh folders, "cwd" and "resources", under the system temp folder, removed
+    /// again when the returned `Cleanup` is dropped.
+    fn folders(tag: &str) -> (PathBuf, PathBuf, Cleanup) {
         let base = std::env::temp_dir().join(format!("agglo_paths_{tag}_{}", std::process::id()));
         let _ = std::fs::remove_dir_all(&base);
         let (cwd, res) = (base.join("cwd"), base.join("resources"));
         std::fs::create_dir_all(&cwd).unwrap();
         std::fs::create_dir_all(&res).unwrap();
-        (cwd, res)
+        (cwd, res, Cleanup(base))
     }
 
     #[test]
     fn a_file_only_in_the_working_directory() {
-        let (cwd, res) = folders("cwd_only");
+        let (cwd, res, _cleanup) = folders("cwd_only");
         std::fs::write(cwd.join("chain5.csv"), "x").unwrap();
         let r = resolve("structure", "chain5.csv", &cwd, Some(&res));
         assert_eq!(r.path, cwd.join("chain5.csv"));
@@ -77,7 +87,7 @@ mod tests {
 
     #[test]
     fn a_shipped_file_only_in_resources() {
-        let (cwd, res) = folders("res_only");
+        let (cwd, res, _cleanup) = folders("res_only");
         std::fs::write(res.join("doublet.csv"), "x").unwrap();
         let r = resolve("structure", "doublet.csv", &cwd, Some(&res));
         assert_eq!(r.path, res.join("doublet.csv"));
@@ -86,7 +96,7 @@ mod tests {
 
     #[test]
     fn the_users_own_file_wins_over_the_shipped_one_with_a_warning() {
-        let (cwd, res) = folders("both");
+        let (cwd, res, _cleanup) = folders("both");
         std::fs::write(cwd.join("doublet.csv"), "mine").unwrap();
         std::fs::write(res.join("doublet.csv"), "shipped").unwrap();
         let r = resolve("structure", "doublet.csv", &cwd, Some(&res));
@@ -102,7 +112,7 @@ mod tests {
 
     #[test]
     fn nowhere_means_the_working_directory() {
-        let (cwd, res) = folders("none");
+        let (cwd, res, _cleanup) = folders("none");
         let r = resolve("vtk_output_dir", "out/vtk", &cwd, Some(&res));
         assert_eq!(r.path, cwd.join("out/vtk"));
         assert_eq!(r.warning, None);
@@ -113,7 +123,7 @@ mod tests {
 
     #[test]
     fn a_folder_follows_the_same_rule() {
-        let (cwd, res) = folders("dir");
+        let (cwd, res, _cleanup) = folders("dir");
         std::fs::create_dir_all(res.join("frames")).unwrap();
         let r = resolve("vtk_output_dir", "frames", &cwd, Some(&res));
         assert_eq!(r.path, res.join("frames"));
@@ -125,7 +135,7 @@ mod tests {
 
     #[test]
     fn an_absolute_path_is_used_as_given() {
-        let (cwd, res) = folders("abs");
+        let (cwd, res, _cleanup) = folders("abs");
         let abs = res.join("doublet.csv");
         let r = resolve("structure", abs.to_str().unwrap(), &cwd, Some(&res));
         assert_eq!(r.path, abs);
