@@ -414,21 +414,11 @@ impl VerletStep {
         let f = load3(group::<N, _>(c.force_n, g));
         let vs = group_mut::<N, _>(c.velocity_m_s, g);
         let mut v = load3(vs);
-        let mut dv = f;
-        for d in 0..3 {
-            dv[d] = f[d] * sm;
-        }
-        if self.close {
-            for d in 0..3 {
-                v[d] = v[d] + dv[d];
-            }
-        }
-        if self.open {
+        if let Some(dx) = self.kick_lanes(&f, sm, &mut v, h) {
             let xs = group_mut::<N, _>(c.position_m, g);
             let mut x = load3(xs);
             for d in 0..3 {
-                v[d] = v[d] + dv[d];
-                x[d] = x[d] + v[d] * h;
+                x[d] = x[d] + dx[d];
             }
             store3(xs, &x);
         }
@@ -437,24 +427,42 @@ impl VerletStep {
         let t = load3(group::<N, _>(c.torque_n_m, g));
         let ws = group_mut::<N, _>(c.angular_velocity_rad_s, g);
         let mut w = load3(ws);
-        let mut dw = t;
-        for d in 0..3 {
-            dw[d] = t[d] * si;
-        }
-        if self.close {
-            for d in 0..3 {
-                w[d] = w[d] + dw[d];
-            }
-        }
-        if self.open {
-            let mut theta = w;
-            for d in 0..3 {
-                w[d] = w[d] + dw[d];
-                theta[d] = w[d] * h;
-            }
+        if let Some(theta) = self.kick_lanes(&t, si, &mut w, h) {
             rotate_lanes(&theta, group_mut::<N, _>(c.orientation, g));
         }
         store3(ws, &w);
+    }
+
+    /// The half kicks of [`Self::apply`] on one lane of velocities `u` (m/s or rad/s) by the
+    /// loads `f` (N or N m) times `s` (the inverse mass or inertia times dt/2): once to close
+    /// the step, once more to open it; then, opening, the drift `u h` (the displacement in m
+    /// or the rotation vector in rad, `h` the time step times the mobility), else `None`.
+    #[inline(always)]
+    fn kick_lanes<const N: usize>(
+        &self,
+        f: &[F64x<N>; 3],
+        s: F64x<N>,
+        u: &mut [F64x<N>; 3],
+        h: F64x<N>,
+    ) -> Option<[F64x<N>; 3]> {
+        let mut du = *f;
+        for d in 0..3 {
+            du[d] = f[d] * s;
+        }
+        if self.close {
+            for d in 0..3 {
+                u[d] = u[d] + du[d];
+            }
+        }
+        if !self.open {
+            return None;
+        }
+        let mut drift = du;
+        for d in 0..3 {
+            u[d] = u[d] + du[d];
+            drift[d] = u[d] * h;
+        }
+        Some(drift)
     }
 }
 
@@ -797,8 +805,9 @@ mod tests {
     /// the last full lane. Meant to catch a lane operation in another order than
     /// nalgebra's (the squared norm summed (i^2 + j^2) + (k^2 + w^2), a product term
     /// moved), a lane that misses its scalar fallback, or a fused multiply-add on one path
-    /// (the first of these breaks was not run to the end: the rebuild did not finish in
-    /// time).
+    /// (seen failing, Baseline path, with the squared norm summed (i^2 + j^2) + (k^2 + w^2);
+    /// reverted. Summing |theta|^2 in another order did not fail it: at these angles the
+    /// series' 1 - t2/8 and 1/2 - t2/48 absorb a one-ulp change of t2).
     #[test]
     fn lane_passes_give_the_scalar_bits() {
         let dt = 2.29e-4;
