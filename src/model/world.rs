@@ -1407,13 +1407,8 @@ impl World {
             .filter(|(_, &ok)| ok)
             .map(|(&(i, j), _)| (i as usize, j as usize));
         let (count, labels) = cluster_labels(n, intact_bonds);
-        let mut mass = vec![0.0; n];
-        for (label, m) in labels.iter().zip(&self.particles.mass_kg) {
-            mass[*label] += m;
-        }
-        let total: f64 = self.particles.mass_kg.iter().sum();
-        let largest = mass.iter().cloned().fold(0.0, f64::max);
-        (count, if total > 0.0 { largest / total } else { 0.0 })
+        let largest = largest_fragment_mass_fraction(labels, &self.particles.mass_kg);
+        (count, largest)
     }
 
     /// Rotates the whole world rigidly (positions about `centre`, orientations and
@@ -1427,6 +1422,27 @@ impl World {
             p.angular_velocity_rad_s[i] = rotation * p.angular_velocity_rad_s[i];
         }
         self.compute_forces(0.0);
+    }
+}
+
+/// The mass of the heaviest fragment over the total mass (0 without mass), the fragments
+/// given by one label per particle (each label < the particle count); each fragment's mass
+/// is summed in particle order. Shared by [`World::fragments`] and the quasi-static
+/// solver's `fragments_by_layout`, so both give the same bits.
+pub(super) fn largest_fragment_mass_fraction(
+    labels: impl IntoIterator<Item = usize>,
+    mass_kg: &[f64],
+) -> f64 {
+    let mut mass = vec![0.0; mass_kg.len()];
+    for (label, m) in labels.into_iter().zip(mass_kg) {
+        mass[label] += m;
+    }
+    let total: f64 = mass_kg.iter().sum();
+    let largest = mass.iter().cloned().fold(0.0, f64::max);
+    if total > 0.0 {
+        largest / total
+    } else {
+        0.0
     }
 }
 

@@ -648,18 +648,10 @@ impl World {
         if !l.fits(self) {
             return None;
         }
-        let p = &self.particles;
-        let n = p.len();
-        let mut mass = vec![0.0; n];
-        let mut count = 0;
-        for i in 0..n {
-            let r = l.bond_root[i] as usize;
-            count += usize::from(r == i);
-            mass[r] += p.mass_kg[i];
-        }
-        let total: f64 = p.mass_kg.iter().sum();
-        let largest = mass.iter().cloned().fold(0.0, f64::max);
-        Some((count, if total > 0.0 { largest / total } else { 0.0 }))
+        let roots = l.bond_root.iter().map(|&r| r as usize);
+        let count = roots.clone().enumerate().filter(|&(i, r)| r == i).count();
+        let largest = super::world::largest_fragment_mass_fraction(roots, &self.particles.mass_kg);
+        Some((count, largest))
     }
 
     /// Whether [`Self::equilibrate`] runs no parallel (rayon) code on this world, so that a
