@@ -16,9 +16,9 @@
 //! stored: the formulation is total, so reports recompute them from the particle state.
 //!
 //! Instruction sets: the kernel is compiled three times, for baseline x86-64 (SSE2, lanes of
-//! 4), AVX2 (lanes of 8, two `ymm` registers per value: with lanes of 4, LLVM's SLP
-//! vectoriser built half the law in `xmm` pairs) and AVX-512 (lanes of 8), and the best one
-//! the CPU has is chosen at
+//! 4), AVX2 (lanes of 4, one `ymm` register per value: lanes of 8 spilled more and ran 7 %
+//! more instructions, docs/bond_kernel.md) and AVX-512 (lanes of 8), and the best one the CPU
+//! has is chosen at
 //! run time ([`KernelPath::detect`], with the `multiversion` crate: the library runs on any
 //! x86-64). Every lane does the same IEEE operations in the same order and nothing is fused
 //! (no FMA), so the three give the same bits (test `kernel_paths_give_the_same_bits`).
@@ -58,7 +58,7 @@ const CHUNK_BONDS: usize = 1024;
 pub enum KernelPath {
     /// Baseline x86-64 (SSE2), lanes of 4 bonds.
     Baseline,
-    /// AVX2, lanes of 8 bonds (two 4-wide registers per value).
+    /// AVX2, lanes of 4 bonds (one 4-wide register per value).
     Avx2,
     /// AVX-512 (F, DQ, VL), lanes of 8 bonds.
     Avx512,
@@ -920,12 +920,14 @@ enum Blocks<'a> {
     List(&'a [u32]),
 }
 
-/// The kernel compiled for AVX2 (the baseline clone where the CPU lacks it), in lanes of 8:
-/// LLVM then computes every operation in whole `ymm` registers (lanes of 4 left about half
-/// the arithmetic in `xmm` pairs and cost 30 % more instructions per bond, docs/bond_kernel.md).
+/// The kernel compiled for AVX2 (the baseline clone where the CPU lacks it), in lanes of 4:
+/// one `ymm` register per value. Lanes of 8 (two registers per value) ran 7 % more
+/// instructions on the cube and moved about 40 % more values per bond through the stack
+/// (docs/bond_kernel.md); lanes of 4 with the atan2 fallback inside the vector code, before
+/// `exact_lane`, had left half the law in `xmm` pairs.
 #[multiversion(targets("x86_64+avx2+avx"))]
 fn run_avx2<S: Sink>(blocks: &[BondBlock], which: Blocks, state: &State, sink: &mut S) {
-    run::<8, S>(blocks, which, state, sink)
+    run::<4, S>(blocks, which, state, sink)
 }
 
 /// The kernel compiled for AVX-512 (the baseline clone where the CPU lacks it).

@@ -303,8 +303,8 @@ impl VerletStep {
 }
 
 /// The velocity Verlet passes `step` over the particles of `c` ([`VerletStep::apply`]), in
-/// lanes of particles compiled for `path` (4 on baseline x86-64, 8 with AVX2 or AVX-512, the
-/// bond kernel's widths and dispatch) and one by one for the remainder; then, with `moves`,
+/// lanes of particles compiled for `path` (4 on baseline x86-64, 8 with AVX2 or AVX-512; the
+/// bond kernel's dispatch) and one by one for the remainder; then, with `moves`,
 /// the neighbour list's staleness test of each drifted particle. Returns whether one of them
 /// moved beyond it. Every lane makes the scalar pass's IEEE operations in its order (no
 /// fused multiply-add), so every path and width gives the same bits.
