@@ -62,7 +62,9 @@
 //!
 //! # Newton strategy
 //! The last factorisation is kept (also across calls) and reused while the residual
-//! contracts by at least [`REUSE_RATE`] per iteration (modified Newton); otherwise, while
+//! contracts by at least [`REUSE_RATE`] per iteration (modified Newton; with the
+//! large-block iterative method the kept tangent and its preconditioner, while it contracts
+//! by `sparse::KEPT_TANGENT_RATE`, module `sparse`, "Kept tangent"); otherwise, while
 //! the residual is above [`REFACTOR_MARGIN`] times its tolerance, the tangent is assembled
 //! and factorised at the current iterate (closer to the tolerance another step with the
 //! kept factorisation and the new secant pair is cheaper than a factorisation: 500 calls
@@ -408,10 +410,14 @@ impl Cache {
         }
     }
 
-    /// Whether Newton should assemble the tangent at every iterate (the large-block
-    /// iterative method of `lu`, [`BlockLu::prefers_current_tangent`]).
-    fn prefers_current_tangent(&self) -> bool {
-        !self.small_active && self.lu.prefers_current_tangent()
+    /// The contraction per Newton iteration below which the kept factorisation (the
+    /// block LU, the LU) or the kept tangent (the large-block iterative method of `lu`,
+    /// [`BlockLu::kept_tangent_rate`]) is used for the next step.
+    fn reuse_rate(&self) -> f64 {
+        match self.lu.kept_tangent_rate() {
+            Some(rate) if !self.small_active => rate,
+            _ => REUSE_RATE,
+        }
     }
 
     /// Factorises the tangent assembled in `lu`: up to `block_lu::MAX_BLOCKS` free
@@ -1237,7 +1243,7 @@ impl World {
         }
         let (w, inv_w) = (&w[..], &inv_w[..]);
         let mut fresh = false;
-        let mut need_refactor = !cache.is_factored(n) || cache.prefers_current_tangent();
+        let mut need_refactor = !cache.is_factored(n);
         let mut last_energy = f64::INFINITY;
         history.clear();
         for it in 0..=MAX_ITERATIONS {
@@ -1367,9 +1373,7 @@ impl World {
                 let rate = e.norm_n / norm_old;
                 fresh = false;
                 // A slow contraction matters only while the residual is not yet small.
-                if (rate > REUSE_RATE || cache.lu.prefers_current_tangent())
-                    && e.norm_n > REFACTOR_MARGIN * tol_r
-                {
+                if rate > cache.reuse_rate() && e.norm_n > REFACTOR_MARGIN * tol_r {
                     need_refactor = true;
                 }
                 break;

@@ -63,6 +63,21 @@
 //!   ([`ITERATIVE_RETRY_ITERS`]). The counters of each call (`QuasiStaticReport`) say how
 //!   often each fallback happened and why.
 //!
+//!   Kept tangent: Newton keeps the assembled K (GMRES's products) with its preconditioner
+//!   across iterations and calls, as the small systems keep their factorisation, while a
+//!   step with it (and the secant pairs of the steps since, module `secant`) contracts the
+//!   residual by [`KEPT_TANGENT_RATE`]; otherwise the tangent is assembled at the current
+//!   iterate. Until 2026-12-22 it was assembled at every Newton iteration (about 0.16 s on
+//!   11,404 particles, a third of a step). A kept K makes each step an inexact Newton step
+//!   by its drift as well as by GMRES's tolerance; the exact residual and the convergence
+//!   criterion judge it as before. Measured on `diamond_block_11`, the first 40 steps of
+//!   the ramp (`tests/quasi_static_large.rs`, one thread, `nice -n 5`, the other load of
+//!   the 2 cores changing): 2.88 against 2.53 Newton iterations and 11.5 against 10.7
+//!   GMRES iterations per step, tangent assemblies 4.6 s against 13.9 s, 29.3 s against
+//!   40.3 s of CPU for the 40 steps (steps 11-40: 21.3 s against 30.5 s of wall time at a
+//!   load average of 9 against 5), the reaction forces the same to the 7 digits printed but
+//!   at one step (18.21392 against 18.21393 N at 46 um, within the residual tolerance).
+//!
 //!   A solve that only checks convergence (Newton's residual is within its tolerance and it
 //!   asks for the energy of the correction, `set_check_only`) stops at [`CHECK_TOLERANCE`].
 
@@ -258,6 +273,13 @@ pub const ITERATIVE_MAX_ITERS: usize = 40;
 /// 2.9e-2 after 40 (the tolerance 1e-2), where each of those solves fell back to the LU of
 /// K (74-79 s per factorisation, against 2.8 s for the LDL^T there).
 pub const ITERATIVE_RETRY_ITERS: usize = 120;
+/// Newton keeps the assembled tangent of the iterative method (for GMRES's products and as
+/// the base of the secant pairs) while a step with it contracts the residual by at least
+/// this factor (module docs, "Kept tangent"); the small systems' rule (`REUSE_RATE`, 0.5)
+/// weighs a factorisation against an iteration, this one an assembly (about 0.16 s on
+/// 11,404 particles, three to four GMRES iterations) against a Newton iteration (a solve
+/// of three to five GMRES iterations and a residual evaluation).
+pub const KEPT_TANGENT_RATE: f64 = 0.05;
 /// Free particles up to which a failure of the iterative method falls back to the LU of K
 /// (module docs). The LU's numeric factorisation (`LU` table of the README, loaded
 /// machine): 2.4 s at 3,056 particles, 13.8 s and 0.9 GB at 4,501, 64 s and 4.2 GB at
@@ -533,11 +555,11 @@ impl BlockLu {
         self.factored
     }
 
-    /// Whether the solves are with the tangent of the last `factor` call at the cost of its
-    /// assembly, the expensive factorisation being kept across tangents (the iterative
-    /// method): Newton then does best to assemble the tangent at every iterate.
-    pub fn prefers_current_tangent(&self) -> bool {
-        self.method == Method::SymmetricPreconditioned
+    /// The contraction per Newton iteration below which Newton keeps the tangent of the
+    /// last `factor` call for its next step, when it is not the one of the method's
+    /// default (the iterative method: [`KEPT_TANGENT_RATE`]).
+    pub fn kept_tangent_rate(&self) -> Option<f64> {
+        (self.method == Method::SymmetricPreconditioned).then_some(KEPT_TANGENT_RATE)
     }
 
     /// The LDL^T of the symmetric part of the current K (in double precision when `double`,
