@@ -10,6 +10,13 @@
 //! solves. Does not assemble the tangent (module `sparse` does: this module reads its
 //! blocks) and does not decide when to factorise (module `super`).
 //!
+//! The numeric elimination (`eliminate`, with the 6x6 block kernels inlined into it) is
+//! compiled also for AVX2 and chosen at run time, as the solve is: no FMA, the same
+//! operations in the same order, so the same bits (the quasi-static fingerprint of
+//! tests/quasi_static.rs `quasi_static_ramp_only` is unchanged). Callgrind, 500 calls to
+//! 1 mm: 17.6 M -> 10.7 M instructions per factorisation on spherical_random, 1.94 M ->
+//! 1.53 M on the cube (which includes its symbolic factorisations).
+//!
 //! Why: faer's sparse LU orders the columns for any row pivoting (COLAMD, fill bounded by
 //! the Cholesky factor of K^T K) and solves by supernodes; on the cube (91 particles, 546
 //! unknowns) a triangular solve cost about 341 k instructions, a third of a communication
@@ -160,45 +167,24 @@ impl BlockLu {
             }
         }
         let floor = PIVOT_FLOOR * diag[0].min(diag[1]);
-        let mut u_max = 0.0f64;
-        for k in 0..n {
-            let (s, e) = (self.adj_start[k], self.adj_start[k + 1]);
-            let d_slot = self.loc[k * n + k] as usize;
-            let Some(piv) = lu6(&mut self.val[d_slot], floor) else {
-                return false;
-            };
-            self.piv[k] = piv;
-            let d = self.val[d_slot];
-            for v in d.iter() {
-                u_max = u_max.max(v.abs());
-            }
-            self.lk.clear();
-            self.uk.clear();
-            for m in s..e {
-                // U(k, j) = L_k^-1 P_k A(k, j); L(j, k) = A(j, k) U_k^-1.
-                let us = self.upper_slot[m] as usize;
-                let ls = self.lower_slot[m] as usize;
-                let mut u = self.val[us];
-                forward6(&d, &piv, &mut u);
-                let mut l = self.val[ls];
-                right_upper6(&d, &mut l);
-                self.val[us] = u;
-                self.val[ls] = l;
-                for v in u.iter() {
-                    u_max = u_max.max(v.abs());
-                }
-                self.uk.push(u);
-                self.lk.push(l);
-            }
-            // Schur complement: A(i, j) -= L(i, k) U(k, j) over the coupled positions.
-            for (mi, &i) in self.adj[s..e].iter().enumerate() {
-                let row = i as usize * n;
-                for (mj, &j) in self.adj[s..e].iter().enumerate() {
-                    let t = self.loc[row + j as usize] as usize;
-                    sub_mul6(&mut self.val[t], &self.lk[mi], &self.uk[mj]);
-                }
-            }
-        }
+        let pattern = Pattern {
+            n,
+            adj_start: &self.adj_start,
+            adj: &self.adj,
+            lower_slot: &self.lower_slot,
+            upper_slot: &self.upper_slot,
+            loc: &self.loc,
+        };
+        let Some(u_max) = eliminate(
+            &pattern,
+            &mut self.val,
+            &mut self.piv,
+            &mut self.lk,
+            &mut self.uk,
+            floor,
+        ) else {
+            return false;
+        };
         if !(u_max.is_finite() && u_max <= MAX_GROWTH * a_max) {
             return false;
         }
@@ -342,6 +328,71 @@ impl BlockLu {
     }
 }
 
+/// The filled pattern of [`BlockLu`] the numeric elimination reads.
+struct Pattern<'a> {
+    n: usize,
+    adj_start: &'a [usize],
+    adj: &'a [u32],
+    lower_slot: &'a [u32],
+    upper_slot: &'a [u32],
+    loc: &'a [u32],
+}
+
+/// The numeric right-looking block elimination of [`BlockLu::factor`] over the filled
+/// pattern `f`, in place in the block values `val` (the regularised matrix in, its factors
+/// out), the pivots into `piv`; `lk` and `uk` are work buffers. Returns the largest
+/// magnitude of U (for the growth guard), `None` when a pivot block fails [`lu6`]'s guard
+/// at `floor`. Compiled also for AVX2 (no FMA: the same operations in the same order, the
+/// same bits), chosen at run time.
+#[multiversion::multiversion(targets("x86_64+avx2+avx"))]
+fn eliminate<'a>(
+    f: &Pattern<'a>,
+    val: &mut [Block],
+    piv: &mut [[u8; 6]],
+    lk: &mut Vec<Block>,
+    uk: &mut Vec<Block>,
+    floor: f64,
+) -> Option<f64> {
+    let n = f.n;
+    let mut u_max = 0.0f64;
+    for k in 0..n {
+        let (s, e) = (f.adj_start[k], f.adj_start[k + 1]);
+        let d_slot = f.loc[k * n + k] as usize;
+        piv[k] = lu6(&mut val[d_slot], floor)?;
+        let d = val[d_slot];
+        for v in d.iter() {
+            u_max = u_max.max(v.abs());
+        }
+        lk.clear();
+        uk.clear();
+        for m in s..e {
+            // U(k, j) = L_k^-1 P_k A(k, j); L(j, k) = A(j, k) U_k^-1.
+            let us = f.upper_slot[m] as usize;
+            let ls = f.lower_slot[m] as usize;
+            let mut u = val[us];
+            forward6(&d, &piv[k], &mut u);
+            let mut l = val[ls];
+            right_upper6(&d, &mut l);
+            val[us] = u;
+            val[ls] = l;
+            for v in u.iter() {
+                u_max = u_max.max(v.abs());
+            }
+            uk.push(u);
+            lk.push(l);
+        }
+        // Schur complement: A(i, j) -= L(i, k) U(k, j) over the coupled positions.
+        for (mi, &i) in f.adj[s..e].iter().enumerate() {
+            let row = i as usize * n;
+            for (mj, &j) in f.adj[s..e].iter().enumerate() {
+                let t = f.loc[row + j as usize] as usize;
+                sub_mul6(&mut val[t], &lk[mi], &uk[mj]);
+            }
+        }
+    }
+    Some(u_max)
+}
+
 /// The packed factors of [`BlockLu`] a solve reads.
 struct Packed<'a> {
     order: &'a [u32],
@@ -443,6 +494,7 @@ fn solve_packed<'a>(f: &Packed<'a>, y: &mut [f64], rhs: &mut [f64]) {
 /// In-place LU with partial pivoting of a row-major 6x6 block: P A = L U (L unit lower
 /// below the diagonal, U on and above it); `None` for a pivot at or below `floor` in
 /// magnitude or not finite.
+#[inline(always)]
 fn lu6(a: &mut Block, floor: f64) -> Option<[u8; 6]> {
     let mut piv = [0u8; 6];
     for c in 0..6 {
@@ -475,6 +527,7 @@ fn lu6(a: &mut Block, floor: f64) -> Option<[u8; 6]> {
 }
 
 /// b := L^-1 P b for the factors of [`lu6`] in `d` (b a row-major 6x6 block).
+#[inline(always)]
 fn forward6(d: &Block, piv: &[u8; 6], b: &mut Block) {
     for r in 0..6 {
         let p = piv[r] as usize;
@@ -495,6 +548,7 @@ fn forward6(d: &Block, piv: &[u8; 6], b: &mut Block) {
 }
 
 /// b := b U^-1 for the U of [`lu6`] in `d`.
+#[inline(always)]
 fn right_upper6(d: &Block, b: &mut Block) {
     for r in 0..6 {
         for c in 0..6 {
@@ -508,6 +562,7 @@ fn right_upper6(d: &Block, b: &mut Block) {
 }
 
 /// t -= l u (6x6 blocks).
+#[inline(always)]
 fn sub_mul6(t: &mut Block, l: &Block, u: &Block) {
     for r in 0..6 {
         for m in 0..6 {

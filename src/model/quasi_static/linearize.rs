@@ -17,6 +17,7 @@ use crate::model::contact::ContactPair;
 pub type BondLoads<T> = [V3<T>; 4];
 
 /// Rotation vector of a unit quaternion (as `bond::rotation_vector`, same branches).
+#[inline(always)]
 fn rotation_vector<T: Re>(q: &Q<T>) -> V3<T> {
     let q = if q.w.v() < 0.0 { q.neg() } else { *q };
     let (w, v) = (q.w, q.v);
@@ -36,6 +37,7 @@ fn rotation_vector<T: Re>(q: &Q<T>) -> V3<T> {
 }
 
 /// Half rotation (as `bond::half_rotation`).
+#[inline(always)]
 fn half_rotation<T: Re>(q: &Q<T>) -> Q<T> {
     let mut h = if q.w.v() < 0.0 { q.neg() } else { *q };
     h.w = h.w + T::c(1.0);
@@ -44,6 +46,7 @@ fn half_rotation<T: Re>(q: &Q<T>) -> Q<T> {
 
 /// The co-rotational TBBM loads (as `bond::deformation` + `local_loads` + `action`).
 #[allow(clippy::too_many_arguments)]
+#[inline(always)]
 pub fn bond_loads<T: Re>(
     x_i: V3<T>,
     x_j: V3<T>,
@@ -121,6 +124,7 @@ pub fn bond_jacobian(g: &BondGeometry, c: &BeamCoefficients) -> [[f64; 12]; 12] 
     flatten(&loads)
 }
 
+#[inline(always)]
 fn flatten<const N: usize, const M: usize>(loads: &[V3<Dual<N>>; M]) -> [[f64; N]; 12] {
     let mut jac = [[0.0; N]; 12];
     for (b, v) in loads.iter().enumerate() {

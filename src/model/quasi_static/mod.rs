@@ -175,6 +175,10 @@
 //!   residual evaluations, 13 -> 23 factorisations, 2.29 -> 2.66 G instructions (+16 %):
 //!   the predictor no longer anticipates the rotation that Newton leaves in each increment.
 //!   The cube has no free rotation (many platen contacts) and is unchanged.
+//!   The search reads the platen contact points that the residual evaluation recorded
+//!   (the same overlap test and the same points, in the same order), so it costs a pass
+//!   over the platen contacts, not over the particles: on the cube 11.8 k -> 6.6 k
+//!   instructions per search (callgrind, 500 calls to 1 mm), the same free rotations.
 //!
 //! # Limitations
 //! - The rolling friction option (constant directional torque -mu_r R* F_n w/|w|) is
@@ -522,6 +526,11 @@ struct Eval {
     /// ([`World::find_free_rotations`]; every evaluation resets the flag).
     free_rotations: Vec<FreeRotation>,
     free_rotations_found: bool,
+    /// The platen contact points of the free particles at this evaluation's state, in
+    /// particle order and the bottom platen's first: per contact the particle and its
+    /// point centre - n r (n from the platen to the particle), where the contact law
+    /// measures the tangential displacement ([`World::free_rotations`] reads them).
+    platen_points: Vec<(u32, Vector3<f64>)>,
 }
 
 /// Degrees-of-freedom layout of one call.
@@ -980,13 +989,18 @@ impl World {
                 held[r] = true;
             }
         }
-        let (top_z, bottom_z) = (self.platens.top_z_m(), self.platens.bottom_z_m);
-        // Per component (numbered in the order of its first free particle): its platen
-        // contact points.
+        // Per component (numbered in the order of its first platen contact): its platen
+        // contact points, those `evaluate` recorded (the free particles' points, in
+        // particle order and the bottom one first: the order of a pass over the free
+        // particles).
         let mut slot = vec![u32::MAX; n_p];
         let mut found: Vec<Vec<Vector3<f64>>> = Vec::new();
-        for (k, &i) in layout.free.iter().enumerate() {
+        for &(i, point) in &e.platen_points {
+            let i = i as usize;
             let r = groups.root(i);
+            let Some(k) = layout.dof(i) else {
+                continue;
+            };
             if e.pinned[k] || held[r] {
                 continue;
             }
@@ -994,27 +1008,15 @@ impl World {
                 slot[r] = found.len() as u32;
                 found.push(Vec::new());
             }
-            let anchors = &mut found[slot[r] as usize];
-            // The particle's point at each platen contact where `evaluate` measures the
-            // tangential displacement and applies the force: centre - n r (n from the
-            // platen to the particle); the overlap test is `evaluate`'s.
-            let (x, radius) = (p.position_m[i], p.radius_m[i]);
-            if bottom_z - (x.z - radius) > 0.0 {
-                anchors.push(x - Vector3::z() * radius);
-            }
-            if (x.z + radius) - top_z > 0.0 {
-                anchors.push(x + Vector3::z() * radius);
-            }
+            found[slot[r] as usize].push(point);
         }
         let r_max = layout.radius_m.iter().cloned().fold(0.0, f64::max);
         let tolerance_m = FREE_ROTATION_LINE_TOLERANCE * r_max;
         let mut modes: Vec<Option<FreeRotation>> = Vec::with_capacity(found.len());
         for anchors in &found {
-            // A component without contact points is floating (its lowest particle pinned).
-            let Some(&p0) = anchors.first() else {
-                modes.push(None);
-                continue;
-            };
+            // (A component without contact points is floating, its lowest particle pinned:
+            // it has no slot.)
+            let p0 = anchors[0];
             let (far, d) = anchors
                 .iter()
                 .map(|q| (*q, (q - p0).norm()))
@@ -1046,6 +1048,9 @@ impl World {
         for (k, &i) in layout.free.iter().enumerate() {
             let r = groups.root(i);
             if e.pinned[k] || held[r] {
+                continue;
+            }
+            if slot[r] == u32::MAX {
                 continue;
             }
             if let Some(mode) = &mut modes[slot[r] as usize] {
@@ -1563,6 +1568,7 @@ impl World {
             }
         }
         // Platen contacts: the model's law with `platen_contact_pair`.
+        e.platen_points.clear();
         e.bottom_history.clone_from(&self.platens.bottom_history_m);
         e.top_history.clone_from(&self.platens.top_history_m);
         let (mut top, mut bottom) = (0.0, 0.0);
@@ -1607,6 +1613,17 @@ impl World {
                         continue;
                     }
                     groups.anchor(i);
+                    if layout.dof(i).is_some() {
+                        let x = p.position_m[i];
+                        e.platen_points.push((
+                            i as u32,
+                            if nz > 0.0 {
+                                x - Vector3::z() * r
+                            } else {
+                                x + Vector3::z() * r
+                            },
+                        ));
+                    }
                     let n = Vector3::z() * nz;
                     let committed = *hist;
                     let v_rel =
