@@ -35,6 +35,14 @@ fn metre_sized_spheres_in_a_row_pair_with_their_neighbours() {
     }
 }
 
+/// The candidate pairs of spheres of radius 1 mm at `pos` with a skin of 0.2 mm.
+fn millimetre_pairs(pos: &[Vector3<f64>]) -> Vec<(u32, u32)> {
+    let radii = vec![1e-3; pos.len()];
+    let mut nl = NeighborList::new(0.2e-3);
+    assert!(nl.update(pos, &radii));
+    nl.pairs.clone()
+}
+
 /// Three spheres of radius 1 mm, skin 0.2 mm: two 2.1 mm apart (a candidate pair, 2.1 <
 /// 2.2 mm), the third 100 m away along every axis (no pair). Unscaled, the grid would be
 /// 45455 cells of 2.2 mm along each axis (9.4e13 cells); the build coarsens it to at most
@@ -48,10 +56,7 @@ fn a_few_particles_scattered_over_100_m_are_searched_on_a_coarse_grid() {
         Vector3::new(2.1e-3, 0.0, 0.0),
         Vector3::new(100.0, 100.0, 100.0),
     ];
-    let radii = [1e-3; 3];
-    let mut nl = NeighborList::new(0.2e-3);
-    assert!(nl.update(&pos, &radii));
-    assert_eq!(nl.pairs, [(0, 1)]);
+    assert_eq!(millimetre_pairs(&pos), [(0, 1)]);
 }
 
 /// Three spheres of radius 1 mm in the plane z = 0.3 m, skin 0.2 mm: two 2.1 mm apart (a
@@ -68,8 +73,5 @@ fn a_few_particles_scattered_in_a_plane_are_searched_on_a_coarse_grid() {
         Vector3::new(2.1e-3, 0.0, 0.3),
         Vector3::new(1e4, 1e4, 0.3),
     ];
-    let radii = [1e-3; 3];
-    let mut nl = NeighborList::new(0.2e-3);
-    assert!(nl.update(&pos, &radii));
-    assert_eq!(nl.pairs, [(0, 1)]);
+    assert_eq!(millimetre_pairs(&pos), [(0, 1)]);
 }
