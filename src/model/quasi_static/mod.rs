@@ -534,7 +534,7 @@ struct Eval {
     free_rotations_found: bool,
     /// The platen contact points of the free particles at this evaluation's state, in
     /// particle order and the bottom platen's first: per contact the particle and its
-    /// point centre - n r (n from the platen to the particle), where the contact law
+    /// point centre - n r (m; n from the platen to the particle), where the contact law
     /// measures the tangential displacement ([`World::free_rotations`] reads them).
     platen_points: Vec<(u32, Vector3<f64>)>,
 }
