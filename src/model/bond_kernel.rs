@@ -34,6 +34,7 @@
 //! serial loop, so the bits do not depend on the number of threads (nor on the threshold).
 
 use multiversion::multiversion;
+use multiversion::target::target_cfg_f;
 use nalgebra::{UnitQuaternion, Vector3};
 use rayon::prelude::*;
 
@@ -907,10 +908,20 @@ fn run_path<S: Sink>(
     sink: &mut S,
 ) {
     match path {
-        KernelPath::Baseline => run::<4, S>(blocks, which, state, sink),
+        KernelPath::Baseline => run_baseline(blocks, which, state, sink),
         KernelPath::Avx2 => run_avx2(blocks, which, state, sink),
         KernelPath::Avx512 => run_avx512(blocks, which, state, sink),
     }
+}
+
+/// The kernel compiled for baseline x86-64 (SSE2), in lanes of 4: the `Baseline` path, and
+/// what the AVX2 and AVX-512 functions below call where the CPU lacks their instructions
+/// (a path forced with [`KernelPath`] that the CPU cannot run; every path gives the same
+/// bits). Not inlined: one baseline copy of the kernel per sink, not three (the crate's
+/// build time, docs/testing.md).
+#[inline(never)]
+fn run_baseline<S: Sink>(blocks: &[BondBlock], which: Blocks, state: &State, sink: &mut S) {
+    run::<4, S>(blocks, which, state, sink)
 }
 
 /// Which blocks a run evaluates: a range of block numbers or a list of them, ascending.
@@ -920,20 +931,28 @@ enum Blocks<'a> {
     List(&'a [u32]),
 }
 
-/// The kernel compiled for AVX2 (the baseline clone where the CPU lacks it), in lanes of 4:
+/// The kernel compiled for AVX2 (the baseline one where the CPU lacks it), in lanes of 4:
 /// one `ymm` register per value. Lanes of 8 (two registers per value) ran 7 % more
 /// instructions on the cube and moved about 40 % more values per bond through the stack
 /// (docs/bond_kernel.md); lanes of 4 with the atan2 fallback inside the vector code, before
 /// `exact_lane`, had left half the law in `xmm` pairs.
 #[multiversion(targets("x86_64+avx2+avx"))]
 fn run_avx2<S: Sink>(blocks: &[BondBlock], which: Blocks, state: &State, sink: &mut S) {
-    run::<4, S>(blocks, which, state, sink)
+    if target_cfg_f!(target_feature = "avx2") {
+        run::<4, S>(blocks, which, state, sink)
+    } else {
+        run_baseline(blocks, which, state, sink)
+    }
 }
 
-/// The kernel compiled for AVX-512 (the baseline clone where the CPU lacks it).
+/// The kernel compiled for AVX-512 (the baseline one where the CPU lacks it).
 #[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl+avx2+avx"))]
 fn run_avx512<S: Sink>(blocks: &[BondBlock], which: Blocks, state: &State, sink: &mut S) {
-    run::<8, S>(blocks, which, state, sink)
+    if target_cfg_f!(target_feature = "avx512f") {
+        run::<8, S>(blocks, which, state, sink)
+    } else {
+        run_baseline(blocks, which, state, sink)
+    }
 }
 
 /// Lane `off..off + N` of a block row.

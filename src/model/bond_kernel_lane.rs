@@ -12,8 +12,6 @@
 //! contracts `a * b + c`, and nothing here calls `mul_add`), so all lane widths and instruction
 //! sets give the same bits.
 
-// Index loops over the lanes on purpose: the form LLVM turns into one vector operation.
-#![allow(clippy::needless_range_loop)]
 
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
@@ -121,6 +119,41 @@ pub struct F64x<const N: usize>(pub [f64; N]);
 #[repr(C, align(64))]
 pub struct MaskX<const N: usize>(pub [u64; N]);
 
+/// Runs `$body` once per lane index `$k` of an `$n`-lane value. For the widths the kernels
+/// use (1, 4 and 8 lanes) the lanes are written out one after the other (straight-line code:
+/// `$n` is a constant in every monomorphised copy, so the other arms fold away before any
+/// loop pass runs); any other width loops. The lane operations are inlined thousands of
+/// times into each compiled copy of the bond kernel, and as loops LLVM's loop passes (loop
+/// rotation above all) took about 60 % of the optimisation time of this crate
+/// (`-Z llvm-time-trace`, docs/testing.md); unrolled here, LLVM vectorises the same
+/// straight-line lanes it got from unrolling the loops itself.
+macro_rules! each_lane {
+    ($n:expr, |$k:ident| $body:block) => {
+        match $n {
+            1 => {
+                each_lane!(@ $k, $body, 0)
+            }
+            4 => {
+                each_lane!(@ $k, $body, 0, 1, 2, 3)
+            }
+            8 => {
+                each_lane!(@ $k, $body, 0, 1, 2, 3, 4, 5, 6, 7)
+            }
+            _ => {
+                for $k in 0..$n {
+                    $body
+                }
+            }
+        }
+    };
+    (@ $k:ident, $body:block, $($i:literal),+) => {{
+        $({
+            let $k: usize = $i;
+            $body
+        })+
+    }};
+}
+
 macro_rules! lanewise {
     ($tr:ident, $f:ident, $op:tt) => {
         impl<const N: usize> $tr for F64x<N> {
@@ -128,9 +161,9 @@ macro_rules! lanewise {
             #[inline(always)]
             fn $f(self, rhs: Self) -> Self {
                 let mut out = [0.0; N];
-                for k in 0..N {
+                each_lane!(N, |k| {
                     out[k] = self.0[k] $op rhs.0[k];
-                }
+                });
                 F64x(out)
             }
         }
@@ -146,9 +179,9 @@ impl<const N: usize> Neg for F64x<N> {
     #[inline(always)]
     fn neg(self) -> Self {
         let mut out = [0.0; N];
-        for k in 0..N {
+        each_lane!(N, |k| {
             out[k] = -self.0[k];
-        }
+        });
         F64x(out)
     }
 }
@@ -160,9 +193,9 @@ macro_rules! maskwise {
             #[inline(always)]
             fn $f(self, rhs: Self) -> Self {
                 let mut out = [0; N];
-                for k in 0..N {
+                each_lane!(N, |k| {
                     out[k] = self.0[k] $op rhs.0[k];
-                }
+                });
                 MaskX(out)
             }
         }
@@ -176,9 +209,9 @@ impl<const N: usize> Not for MaskX<N> {
     #[inline(always)]
     fn not(self) -> Self {
         let mut out = [0; N];
-        for k in 0..N {
+        each_lane!(N, |k| {
             out[k] = !self.0[k];
-        }
+        });
         MaskX(out)
     }
 }
@@ -188,30 +221,34 @@ impl<const N: usize> Lane for F64x<N> {
     const LANES: usize = N;
     #[inline(always)]
     fn splat(v: f64) -> Self {
-        F64x([v; N])
+        let mut out = [0.0; N];
+        each_lane!(N, |k| {
+            out[k] = v;
+        });
+        F64x(out)
     }
     #[inline(always)]
     fn sqrt(self) -> Self {
         let mut out = [0.0; N];
-        for k in 0..N {
+        each_lane!(N, |k| {
             out[k] = self.0[k].sqrt();
-        }
+        });
         F64x(out)
     }
     #[inline(always)]
     fn abs(self) -> Self {
         let mut out = [0.0; N];
-        for k in 0..N {
+        each_lane!(N, |k| {
             out[k] = self.0[k].abs();
-        }
+        });
         F64x(out)
     }
     #[inline(always)]
     fn lt(self, rhs: Self) -> MaskX<N> {
         let mut out = [0; N];
-        for k in 0..N {
+        each_lane!(N, |k| {
             out[k] = if self.0[k] < rhs.0[k] { u64::MAX } else { 0 };
-        }
+        });
         MaskX(out)
     }
     #[inline(always)]
@@ -221,26 +258,26 @@ impl<const N: usize> Lane for F64x<N> {
     #[inline(always)]
     fn equal(self, rhs: Self) -> MaskX<N> {
         let mut out = [0; N];
-        for k in 0..N {
+        each_lane!(N, |k| {
             out[k] = if self.0[k] == rhs.0[k] { u64::MAX } else { 0 };
-        }
+        });
         MaskX(out)
     }
     #[inline(always)]
     fn select(m: MaskX<N>, a: Self, b: Self) -> Self {
         let mut out = [0.0; N];
-        for k in 0..N {
+        each_lane!(N, |k| {
             // Bitwise blend: the same bits as `if m { a } else { b }` for a full/empty mask.
             out[k] = f64::from_bits((a.0[k].to_bits() & m.0[k]) | (b.0[k].to_bits() & !m.0[k]));
-        }
+        });
         F64x(out)
     }
     #[inline(always)]
     fn any(m: MaskX<N>) -> bool {
         let mut acc = 0;
-        for k in 0..N {
+        each_lane!(N, |k| {
             acc |= m.0[k];
-        }
+        });
         acc != 0
     }
     #[inline(always)]
@@ -261,33 +298,60 @@ impl<const N: usize> Lane for F64x<N> {
 mod tests {
     use super::*;
 
-    /// Each lane of the array type does what `f64` does, bit for bit, including the select
-    /// (a blend that picked the wrong operand or mixed bits would differ).
-    #[test]
-    fn lanes_match_scalar_bits() {
-        let a = F64x([1.5, -0.0, 3.0e-300, f64::NAN, 7.0, -2.5, 1e10, 0.1]);
-        let b = F64x([0.3, 2.0, -1.0, 1.0, 7.0, 4.0, -1e-10, 0.2]);
+    /// The operands of [`check_lanes`]: NaN, signed zero, subnormal-range and large values.
+    const A: [f64; 8] = [1.5, -0.0, 3.0e-300, f64::NAN, 7.0, -2.5, 1e10, 0.1];
+    const B: [f64; 8] = [0.3, 2.0, -1.0, 1.0, 7.0, 4.0, -1e-10, 0.2];
+
+    /// Each lane of an `N`-lane value built from the first `N` of [`A`] and [`B`] does what
+    /// `f64` does, bit for bit, including the select (a blend that picked the wrong operand
+    /// or mixed bits would differ), the masks and `any`. Each lane's operands differ from its
+    /// neighbours', so a written-out lane that read or wrote another lane's index fails.
+    fn check_lanes<const N: usize>() {
+        let mut a = F64x::<N>::splat(0.0);
+        let mut b = F64x::<N>::splat(0.0);
+        for k in 0..N {
+            a.set_lane(k, A[k]);
+            b.set_lane(k, B[k]);
+        }
         let m = a.lt(b);
         let sel = F64x::select(m, a, b);
-        for k in 0..8 {
-            let (x, y) = (a.0[k], b.0[k]);
-            assert_eq!((a + b).0[k].to_bits(), (x + y).to_bits());
-            assert_eq!((a - b).0[k].to_bits(), (x - y).to_bits());
-            assert_eq!((a * b).0[k].to_bits(), (x * y).to_bits());
-            assert_eq!((a / b).0[k].to_bits(), (x / y).to_bits());
-            assert_eq!((-a).0[k].to_bits(), (-x).to_bits());
-            assert_eq!(a.abs().0[k].to_bits(), x.abs().to_bits());
+        let s = F64x::<N>::splat(-4.25);
+        for k in 0..N {
+            let (x, y) = (A[k], B[k]);
+            assert_eq!((a + b).0[k].to_bits(), (x + y).to_bits(), "{N} lanes, lane {k}");
+            assert_eq!((a - b).0[k].to_bits(), (x - y).to_bits(), "{N} lanes, lane {k}");
+            assert_eq!((a * b).0[k].to_bits(), (x * y).to_bits(), "{N} lanes, lane {k}");
+            assert_eq!((a / b).0[k].to_bits(), (x / y).to_bits(), "{N} lanes, lane {k}");
+            assert_eq!((-a).0[k].to_bits(), (-x).to_bits(), "{N} lanes, lane {k}");
+            assert_eq!(a.abs().0[k].to_bits(), x.abs().to_bits(), "{N} lanes, lane {k}");
             assert_eq!(b.abs().sqrt().0[k].to_bits(), y.abs().sqrt().to_bits());
-            assert_eq!(F64x::mask_lane(m, k), x < y);
-            assert_eq!(F64x::mask_lane(a.gt(b), k), x > y);
-            assert_eq!(F64x::mask_lane(a.equal(b), k), x == y);
+            assert_eq!(s.lane(k).to_bits(), (-4.25f64).to_bits(), "{N} lanes, lane {k}");
+            assert_eq!(F64x::mask_lane(m, k), x < y, "{N} lanes, lane {k}");
+            assert_eq!(F64x::mask_lane(a.gt(b), k), x > y, "{N} lanes, lane {k}");
+            assert_eq!(F64x::mask_lane(a.equal(b), k), x == y, "{N} lanes, lane {k}");
+            assert_eq!(F64x::mask_lane(!m, k), x >= y || x.is_nan(), "{N} lanes, lane {k}");
+            assert_eq!(F64x::mask_lane(m & a.gt(s), k), x < y && x > -4.25);
+            assert_eq!(F64x::mask_lane(m | a.equal(b), k), x < y || x == y);
             let want = if x < y { x } else { y };
-            assert_eq!(sel.0[k].to_bits(), want.to_bits());
+            assert_eq!(sel.0[k].to_bits(), want.to_bits(), "{N} lanes, lane {k}");
+            // `any` sees a mask set in lane k alone.
+            let mut only = F64x::<N>::splat(0.0);
+            only.set_lane(k, 1.0);
+            assert!(F64x::any(only.gt(F64x::splat(0.0))), "{N} lanes, lane {k}");
         }
+        assert!(!F64x::any(F64x::<N>::splat(1.0).lt(F64x::splat(1.0))));
+    }
+
+    /// Every width the kernels use (1, 4 and 8 lanes, written out lane by lane in
+    /// `each_lane!`) and one that loops (2 lanes).
+    #[test]
+    fn lanes_match_scalar_bits() {
+        check_lanes::<1>();
+        check_lanes::<2>();
+        check_lanes::<4>();
+        check_lanes::<8>();
         // -0.0 equals +0.0, NaN equals nothing (as `==` on f64).
         let z = F64x([-0.0, 0.0, f64::NAN, 1.0]).equal(F64x([0.0, -0.0, f64::NAN, 1.0]));
         assert_eq!(z.0.map(|m| m != 0), [true, true, false, true]);
-        assert!(F64x::any(m));
-        assert!(!F64x::any(F64x::<4>::splat(1.0).lt(F64x::splat(1.0))));
     }
 }

@@ -4,6 +4,7 @@
 //! torque accumulators, constraints. Does not compute forces.
 
 use multiversion::multiversion;
+use multiversion::target::target_cfg_f;
 use nalgebra::{Quaternion, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -315,22 +316,38 @@ pub(super) fn verlet_pass(
     moves: Option<&Moves>,
 ) -> bool {
     match path {
-        KernelPath::Baseline => verlet_lanes::<4>(step, c, moves),
+        KernelPath::Baseline => verlet_baseline(step, c, moves),
         KernelPath::Avx2 => verlet_avx2(step, c, moves),
         KernelPath::Avx512 => verlet_avx512(step, c, moves),
     }
 }
 
-/// [`verlet_lanes`] compiled for AVX2 (the baseline clone where the CPU lacks it), lanes of 8.
-#[multiversion(targets("x86_64+avx2+avx"))]
-fn verlet_avx2(step: &VerletStep, c: MotionChunk, moves: Option<&Moves>) -> bool {
-    verlet_lanes::<8>(step, c, moves)
+/// [`verlet_lanes`] compiled for baseline x86-64, lanes of 4: the `Baseline` path, and what
+/// the AVX2 and AVX-512 functions below call where the CPU lacks their instructions (every
+/// path gives the same bits). Not inlined: one baseline copy, not three (build time).
+#[inline(never)]
+fn verlet_baseline(step: &VerletStep, c: MotionChunk, moves: Option<&Moves>) -> bool {
+    verlet_lanes::<4>(step, c, moves)
 }
 
-/// [`verlet_lanes`] compiled for AVX-512 (the baseline clone where the CPU lacks it).
+/// [`verlet_lanes`] compiled for AVX2 (the baseline one where the CPU lacks it), lanes of 8.
+#[multiversion(targets("x86_64+avx2+avx"))]
+fn verlet_avx2(step: &VerletStep, c: MotionChunk, moves: Option<&Moves>) -> bool {
+    if target_cfg_f!(target_feature = "avx2") {
+        verlet_lanes::<8>(step, c, moves)
+    } else {
+        verlet_baseline(step, c, moves)
+    }
+}
+
+/// [`verlet_lanes`] compiled for AVX-512 (the baseline one where the CPU lacks it).
 #[multiversion(targets("x86_64+avx512f+avx512dq+avx512vl+avx2+avx"))]
 fn verlet_avx512(step: &VerletStep, c: MotionChunk, moves: Option<&Moves>) -> bool {
-    verlet_lanes::<8>(step, c, moves)
+    if target_cfg_f!(target_feature = "avx512f") {
+        verlet_lanes::<8>(step, c, moves)
+    } else {
+        verlet_baseline(step, c, moves)
+    }
 }
 
 /// [`verlet_pass`] in lanes of `N` particles.
