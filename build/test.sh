@@ -42,19 +42,22 @@ fi
 step "cargo clippy --release --workspace --all-targets -- -D warnings"
 cargo clippy --release --workspace --all-targets -- -D warnings
 
-# The FMU first, then the tests, in the same release profile: agglomerate_fmu is compiled
-# once for both (it has no features), and the dependencies are shared.
-step "build/package.sh"
-bash build/package.sh
-
 # Release profile: the long physics tests run at full speed. The workspace: the FMU crate's
 # tests, the tools' tests (tools/tests/study.rs, the harness's unit tests), and the harness
 # binary that the Python tests run. Built first, then run beside the Python tests: many test
 # binaries spend most of their time in one long test on one core, and the Python tests
 # (each an FMU or a harness run) fill the other; no test of either suite reads what the
-# other writes (temporary directories only).
+# other writes (temporary directories only). The tests before the FMU, in one cargo run: it
+# compiles the FMU crate's library (the same unit as the FMU's shared library, which it
+# writes too) beside its unit-test binary and the tools' dependencies, on both cores.
 step "cargo test --release --workspace --no-run"
 cargo test --release --workspace --no-run
+
+# The FMU, in the same release profile: agglomerate_fmu has no features, so its library is
+# the one just built (cargo only copies it out) and only the two small binaries that write
+# modelDescription.xml and the resources are compiled.
+step "build/package.sh"
+bash build/package.sh
 
 step "the Python venv (build/setup.sh --python, run in the background above)"
 if ! wait "$pip_pid"; then
