@@ -311,6 +311,75 @@ pub fn bond_time_step_s(section: &BeamSection, m: [f64; 2], inertia: [f64; 2]) -
     2.0 / w2.sqrt()
 }
 
+/// The bond sums and extremes of [`World::observables`] over the intact bonds, in bond
+/// order: kept in a local (not in the `Observables` being built) so that the per-bond work
+/// stays in registers.
+#[derive(Default)]
+struct BondTotals {
+    count: usize,
+    gapped: usize,
+    total_compressive_pa: f64,
+    total_tensile_pa: f64,
+    total_shear_pa: f64,
+    strain_sum: f64,
+    max_quadratic_mean_pa: f64,
+    gap_strain_sum: f64,
+    max_gap_strain: f64,
+    max_compressive_pa: f64,
+    max_tensile_pa: f64,
+    max_shear_pa: f64,
+    max_strain: f64,
+}
+
+impl BondTotals {
+    /// Adds intact bond `k` of `w` with its local end loads `loads`.
+    #[inline(always)]
+    fn add(&mut self, w: &World, k: usize, loads: LocalLoads) {
+        let section = &w.bonds.section[k];
+        let s = loads.stresses(section.radius_m);
+        let current_length_m = w.bond_current_length_m(k);
+        let strain = bond_strain(section.length_m, current_length_m);
+        self.total_compressive_pa += s.compressive_pa;
+        self.total_tensile_pa += s.tensile_pa;
+        self.total_shear_pa += s.shear_pa;
+        self.strain_sum += strain;
+        self.max_quadratic_mean_pa = self.max_quadratic_mean_pa.max(s.quadratic_mean_pa());
+        if let Some(e) = bond_gap_strain(section.length_m, current_length_m, w.bond_gap_m(k)) {
+            self.gapped += 1;
+            self.gap_strain_sum += e;
+            self.max_gap_strain = self.max_gap_strain.max(e);
+        }
+        if self.count == 0 {
+            self.max_compressive_pa = s.compressive_pa;
+            self.max_tensile_pa = s.tensile_pa;
+            self.max_shear_pa = s.shear_pa;
+            self.max_strain = strain;
+        } else {
+            self.max_compressive_pa = self.max_compressive_pa.max(s.compressive_pa);
+            self.max_tensile_pa = self.max_tensile_pa.max(s.tensile_pa);
+            self.max_shear_pa = self.max_shear_pa.max(s.shear_pa);
+            self.max_strain = self.max_strain.max(strain);
+        }
+        self.count += 1;
+    }
+
+    /// Writes the sums and extremes into `o` (whose bond fields are still their defaults).
+    fn write_into(&self, o: &mut Observables) {
+        o.intact_bonds = self.count;
+        o.total_compressive_bond_stress_pa = self.total_compressive_pa;
+        o.total_tensile_bond_stress_pa = self.total_tensile_pa;
+        o.total_shear_bond_stress_pa = self.total_shear_pa;
+        o.mean_bond_strain = self.strain_sum;
+        o.max_quadratic_mean_bond_stress_pa = self.max_quadratic_mean_pa;
+        o.mean_bond_gap_strain = self.gap_strain_sum;
+        o.max_bond_gap_strain = self.max_gap_strain;
+        o.max_compressive_bond_stress_pa = self.max_compressive_pa;
+        o.max_tensile_bond_stress_pa = self.max_tensile_pa;
+        o.max_shear_bond_stress_pa = self.max_shear_pa;
+        o.max_bond_strain = self.max_strain;
+    }
+}
+
 impl World {
     /// Builds a world: validates `params`, creates bonds by the structure's rule, places
     /// the platens touching the lowest and highest particles, and fixes the time step.
@@ -1106,44 +1175,9 @@ impl World {
             ..Observables::default()
         };
         o.broken_bonds = self.bonds.intact.iter().filter(|&&ok| !ok).count();
-        let mut first = true;
-        let mut gapped = 0usize;
-        // Every intact bond in bond order, with its local loads.
-        let mut add = |k: usize, loads: LocalLoads| {
-            o.intact_bonds += 1;
-            let s = loads.stresses(self.bonds.section[k].radius_m);
-            let current_length_m = self.bond_current_length_m(k);
-            let strain = bond_strain(self.bonds.section[k].length_m, current_length_m);
-            o.total_compressive_bond_stress_pa += s.compressive_pa;
-            o.total_tensile_bond_stress_pa += s.tensile_pa;
-            o.total_shear_bond_stress_pa += s.shear_pa;
-            o.mean_bond_strain += strain;
-            o.max_quadratic_mean_bond_stress_pa = o
-                .max_quadratic_mean_bond_stress_pa
-                .max(s.quadratic_mean_pa());
-            if let Some(e) = bond_gap_strain(
-                self.bonds.section[k].length_m,
-                current_length_m,
-                self.bond_gap_m(k),
-            ) {
-                gapped += 1;
-                o.mean_bond_gap_strain += e;
-                o.max_bond_gap_strain = o.max_bond_gap_strain.max(e);
-            }
-            if first {
-                o.max_compressive_bond_stress_pa = s.compressive_pa;
-                o.max_tensile_bond_stress_pa = s.tensile_pa;
-                o.max_shear_bond_stress_pa = s.shear_pa;
-                o.max_bond_strain = strain;
-                first = false;
-            } else {
-                o.max_compressive_bond_stress_pa =
-                    o.max_compressive_bond_stress_pa.max(s.compressive_pa);
-                o.max_tensile_bond_stress_pa = o.max_tensile_bond_stress_pa.max(s.tensile_pa);
-                o.max_shear_bond_stress_pa = o.max_shear_bond_stress_pa.max(s.shear_pa);
-                o.max_bond_strain = o.max_bond_strain.max(strain);
-            }
-        };
+        // Every intact bond in bond order, with its local loads, summed in a local
+        // `BondTotals` (the same operations in the same order as into `o` directly).
+        let mut t = BondTotals::default();
         // The loads by the bond kernel (in lanes) where it is built for these bonds, else
         // by the scalar law (the same bits: test `observables_by_the_kernel_are_the_scalar_law_s`).
         let p = &self.particles;
@@ -1151,7 +1185,7 @@ impl World {
             // The loads of the quasi-static equilibrium the world holds (the kernel's bits).
             for (k, &l) in loads.iter().enumerate() {
                 if self.bonds.intact[k] {
-                    add(k, l);
+                    t.add(self, k, l);
                 }
             }
         } else if !use_kernel
@@ -1159,15 +1193,17 @@ impl World {
                 &self.bonds,
                 &p.position_m,
                 &p.orientation,
-                &mut add,
+                |k, l| t.add(self, k, l),
             )
         {
             for k in 0..self.bonds.len() {
                 if self.bonds.intact[k] {
-                    add(k, self.bond_loads(k));
+                    t.add(self, k, self.bond_loads(k));
                 }
             }
         }
+        let gapped = t.gapped;
+        t.write_into(&mut o);
         let (fragments, largest) = self
             .fragments_by_layout()
             .unwrap_or_else(|| self.fragments());

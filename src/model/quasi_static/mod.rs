@@ -1397,19 +1397,25 @@ impl World {
     /// the contact laws see the trial increment of the contact-point displacement.
     fn set_trial(&mut self, layout: &Layout, c: &Committed, du: &[f64], u_m: f64, h_s: f64) {
         let p = &mut self.particles;
-        for i in 0..p.len() {
-            match layout.dof(i) {
-                Some(k) => {
-                    let dx = Vector3::new(du[6 * k], du[6 * k + 1], du[6 * k + 2]);
-                    let th = Vector3::new(du[6 * k + 3], du[6 * k + 4], du[6 * k + 5]);
-                    p.position_m[i] = c.x[i] + dx;
+        let n_p = p.len();
+        let (cx, cq) = (&c.x[..n_p], &c.q[..n_p]);
+        let index = &layout.index[..n_p];
+        for i in 0..n_p {
+            match index[i] {
+                k if k != u32::MAX => {
+                    let d: &[f64; 6] = du[6 * k as usize..6 * k as usize + 6]
+                        .try_into()
+                        .expect("6 unknowns per free particle");
+                    let dx = Vector3::new(d[0], d[1], d[2]);
+                    let th = Vector3::new(d[3], d[4], d[5]);
+                    p.position_m[i] = cx[i] + dx;
                     p.orientation[i] = UnitQuaternion::new_normalize(
-                        (UnitQuaternion::from_scaled_axis(th) * c.q[i]).into_inner(),
+                        (UnitQuaternion::from_scaled_axis(th) * cq[i]).into_inner(),
                     );
                     p.velocity_m_s[i] = dx / h_s;
                     p.angular_velocity_rad_s[i] = th / h_s;
                 }
-                None => {
+                _ => {
                     if p.constraint[i] == Constraint::TopPlaten {
                         p.position_m[i] = p.initial_position_m[i] - Vector3::z() * u_m;
                     }
@@ -1488,7 +1494,6 @@ impl World {
             &mut e.bond_loads,
             &mut e.bond_failing,
         );
-        let p = &self.particles;
         let b = &self.bonds;
         e.failing = false;
         for k in 0..b.len() {
@@ -1523,12 +1528,24 @@ impl World {
             }
         }
         // Particle-particle contacts: the model's law through `particle_contact`.
+        self.neighbors
+            .ensure_touch_reach2_m2(&self.particles.radius_m);
+        let p = &self.particles;
         let nb = &self.neighbors;
         // (Every entry is written below: the history of a pair not in contact is zero.)
         e.pp_history.resize(nb.pairs.len(), Vector3::zeros());
+        let reach2 = &nb.touch_reach2_m2[..nb.pairs.len()];
         for k in 0..nb.pairs.len() {
             let (i, j) = (nb.pairs[k].0 as usize, nb.pairs[k].1 as usize);
-            let Some(pc) = self.particle_contact(i, j) else {
+            // The squared-distance rejection of `particle_contact` with the list's kept
+            // squares (as the explicit contact loop): most neighbours do not touch.
+            let apart = (p.position_m[j] - p.position_m[i]).norm_squared() > reach2[k];
+            let contact = if apart {
+                None
+            } else {
+                self.particle_contact(i, j)
+            };
+            let Some(pc) = contact else {
                 e.pp_history[k] = Vector3::zeros();
                 continue;
             };
@@ -1972,12 +1989,12 @@ fn predict(
     du_platen: f64,
     du: &mut [f64],
 ) {
-    du.fill(0.0);
     let m = increments
         .iter()
         .take_while(|(d, a)| d.len() == n && *a != 0.0)
         .count();
     if m == 0 || du_platen == 0.0 {
+        du.fill(0.0);
         return;
     }
     // Abscissae s_0 .. s_m.
@@ -2006,11 +2023,37 @@ fn predict(
     for k in (1..m).rev() {
         cum_weight[k] += cum_weight[k + 1];
     }
+    let mut w = [0.0f64; 8];
     for k in 1..=m {
-        let w = -cum_weight[k];
-        for (o, d) in du.iter_mut().zip(&increments[k - 1].0) {
-            *o += w * d;
+        w[k - 1] = -cum_weight[k];
+    }
+    match m {
+        1 => weighted_sum::<1>(&w, increments, du),
+        2 => weighted_sum::<2>(&w, increments, du),
+        3 => weighted_sum::<3>(&w, increments, du),
+        4 => weighted_sum::<4>(&w, increments, du),
+        5 => weighted_sum::<5>(&w, increments, du),
+        6 => weighted_sum::<6>(&w, increments, du),
+        _ => weighted_sum::<7>(&w, increments, du),
+    }
+}
+
+/// du_i = ((0 + w_0 d_0,i) + w_1 d_1,i) + ... + w_(M-1) d_(M-1),i over the first `M`
+/// vectors d of `increments` (each at least as long as `du`): one pass over `du`, with the
+/// terms of each entry added in the order of a pass per vector (the same bits).
+fn weighted_sum<const M: usize>(
+    w: &[f64; 8],
+    increments: &std::collections::VecDeque<(Vec<f64>, f64)>,
+    du: &mut [f64],
+) {
+    let n = du.len();
+    let d: [&[f64]; M] = std::array::from_fn(|k| &increments[k].0[..n]);
+    for (i, o) in du.iter_mut().enumerate() {
+        let mut v = 0.0;
+        for k in 0..M {
+            v += w[k] * d[k][i];
         }
+        *o = v;
     }
 }
 
@@ -2089,6 +2132,29 @@ mod tests {
     /// unequally spaced points reproduces any cubic exactly (sum_j w_j p(s_j) = p(t)), which
     /// the interpolating weights of a lower degree, or weights from mis-indexed powers, do
     /// not.
+    /// The predictor's one-pass weighted sum against a hand calculation: with weights
+    /// (2, -1, 0.5) and vectors (1, 2), (4, 8), (2, -2): 2 - 4 + 1 = -1 and 4 - 8 - 1 = -5;
+    /// only the first M vectors count (a sum over all kept ones would give other values),
+    /// and entries beyond `du` are ignored.
+    #[test]
+    fn weighted_sum_matches_a_hand_calculation() {
+        let increments: std::collections::VecDeque<(Vec<f64>, f64)> = [
+            (vec![1.0, 2.0, 100.0], 1.0),
+            (vec![4.0, 8.0, 100.0], 1.0),
+            (vec![2.0, -2.0, 100.0], 1.0),
+            (vec![1e3, 1e3, 1e3], 1.0),
+        ]
+        .into_iter()
+        .collect();
+        let mut w = [0.0; 8];
+        w[..4].copy_from_slice(&[2.0, -1.0, 0.5, 7.0]);
+        let mut du = [9.0; 2];
+        weighted_sum::<3>(&w, &increments, &mut du);
+        assert_eq!(du, [-1.0, -5.0]);
+        weighted_sum::<1>(&w, &increments, &mut du);
+        assert_eq!(du, [2.0, 4.0]);
+    }
+
     #[test]
     fn least_squares_weights_match_closed_forms() {
         let mut w = [0.0; 8];
