@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 pub const PARALLEL_PARTICLES: usize = 4096;
 
 /// Candidate pairs (i < j, sorted) within r_i + r_j + skin, with contact history.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, PartialEq, Serialize, Deserialize)]
 pub struct NeighborList {
     /// Candidate pairs, sorted.
     pub pairs: Vec<(u32, u32)>,
@@ -109,6 +109,33 @@ impl PairAdjacency {
     #[inline]
     pub fn of(&self, i: usize) -> &[u32] {
         &self.entries[self.offsets[i] as usize..self.offsets[i + 1] as usize]
+    }
+}
+
+/// Field by field; `clone_from` copies into the buffers the list already has (the derived
+/// one would allocate a new list: the quasi-static solver copies its list at every
+/// sub-increment).
+impl Clone for NeighborList {
+    fn clone(&self) -> Self {
+        Self {
+            pairs: self.pairs.clone(),
+            history_m: self.history_m.clone(),
+            touch_reach2_m2: self.touch_reach2_m2.clone(),
+            skin_m: self.skin_m,
+            reference_m: self.reference_m.clone(),
+            rebuilds: self.rebuilds,
+            id: self.id,
+        }
+    }
+
+    fn clone_from(&mut self, source: &Self) {
+        self.pairs.clone_from(&source.pairs);
+        self.history_m.clone_from(&source.history_m);
+        self.touch_reach2_m2.clone_from(&source.touch_reach2_m2);
+        self.skin_m = source.skin_m;
+        self.reference_m.clone_from(&source.reference_m);
+        self.rebuilds = source.rebuilds;
+        self.id = source.id;
     }
 }
 
@@ -398,6 +425,33 @@ mod tests {
     /// keeps its own history (every old pair given a different one) and each new pair
     /// starts from zero. Catches a merge of the two sorted lists that skips or misaligns
     /// pairs, or carries a history to a pair that was not a candidate.
+    /// `clone_from` into a list of other pairs, histories, skin, reference positions,
+    /// rebuild count and id gives the source's list, field by field (`PartialEq` compares
+    /// them all): catches a field the hand-written `Clone` forgets.
+    #[test]
+    fn clone_from_gives_the_source_list() {
+        let mut seed = 7u64;
+        let pos: Vec<Vector3<f64>> = (0..60)
+            .map(|_| {
+                Vector3::new(uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)) * 0.02
+            })
+            .collect();
+        let radii = vec![2e-3; pos.len()];
+        let mut source = NeighborList::new(0.5e-3);
+        source.update(&pos, &radii);
+        source
+            .history_m
+            .iter_mut()
+            .for_each(|h| *h = Vector3::new(1.0, 2.0, 3.0));
+        source.id();
+        let mut other = NeighborList::new(0.1e-3);
+        other.update(&pos[..30], &radii[..30]);
+        assert_ne!(other, source);
+        other.clone_from(&source);
+        assert_eq!(other, source);
+        assert_eq!(source.clone(), source);
+    }
+
     #[test]
     fn each_remaining_pair_keeps_its_history_through_a_rebuild() {
         let mut seed = 99u64;

@@ -1183,11 +1183,7 @@ impl World {
         let p = &self.particles;
         if let Some(loads) = self.observed_bond_loads().filter(|_| use_kernel) {
             // The loads of the quasi-static equilibrium the world holds (the kernel's bits).
-            for (k, &l) in loads.iter().enumerate() {
-                if self.bonds.intact[k] {
-                    t.add(self, k, l);
-                }
-            }
+            t = self.bond_totals_of(loads);
         } else if !use_kernel
             || !self.bond_kernel.each_local_loads(
                 &self.bonds,
@@ -1222,6 +1218,20 @@ impl World {
         o
     }
 
+    /// [`BondTotals`] over the intact bonds with their local end loads `loads` (one per
+    /// bond, in bond order), in a local of its own (not borrowed by a closure, so it can
+    /// stay in registers).
+    #[inline(never)]
+    fn bond_totals_of(&self, loads: &[LocalLoads]) -> BondTotals {
+        let mut t = BondTotals::default();
+        for (k, &l) in loads.iter().enumerate() {
+            if self.bonds.intact[k] {
+                t.add(self, k, l);
+            }
+        }
+        t
+    }
+
     /// Per-bond state.
     pub fn bond_reports(&self) -> Vec<BondReport> {
         (0..self.bonds.len())
@@ -1252,6 +1262,7 @@ impl World {
     }
 
     /// Printed gap l = L - r_i - r_j of bond `k` (m).
+    #[inline]
     fn bond_gap_m(&self, k: usize) -> f64 {
         let (i, j) = self.bonds.ends[k];
         bond_gap_m(

@@ -532,6 +532,12 @@ struct Eval {
     /// ([`World::find_free_rotations`]; every evaluation resets the flag).
     free_rotations: Vec<FreeRotation>,
     free_rotations_found: bool,
+    /// Work buffers of [`World::free_rotations`] (kept for their allocations): per
+    /// particle whether its component holds a held particle, per component root its slot,
+    /// and per slot the component's platen contact points.
+    free_rotation_held: Vec<bool>,
+    free_rotation_slot: Vec<u32>,
+    free_rotation_points: Vec<Vec<Vector3<f64>>>,
     /// The platen contact points of the free particles at this evaluation's state, in
     /// particle order and the bottom platen's first: per contact the particle and its
     /// point centre - n r (m; n from the platen to the particle), where the contact law
@@ -988,7 +994,10 @@ impl World {
         }
         let n_p = p.len();
         let groups = &mut e.groups;
-        let mut held = vec![false; n_p];
+        // (Buffers of `e`, kept for their allocations: every use clears them first.)
+        let held = &mut e.free_rotation_held;
+        held.clear();
+        held.resize(n_p, false);
         for i in 0..n_p {
             if p.constraint[i] != Constraint::Free {
                 let r = groups.root(i);
@@ -999,8 +1008,13 @@ impl World {
         // contact points, those `evaluate` recorded (the free particles' points, in
         // particle order and the bottom one first: the order of a pass over the free
         // particles).
-        let mut slot = vec![u32::MAX; n_p];
-        let mut found: Vec<Vec<Vector3<f64>>> = Vec::new();
+        let slot = &mut e.free_rotation_slot;
+        slot.clear();
+        slot.resize(n_p, u32::MAX);
+        // The first `n_found` entries of `found` are this evaluation's (their allocations
+        // are kept across evaluations).
+        let found = &mut e.free_rotation_points;
+        let mut n_found = 0usize;
         for &(i, point) in &e.platen_points {
             let i = i as usize;
             let r = groups.root(i);
@@ -1011,15 +1025,21 @@ impl World {
                 continue;
             }
             if slot[r] == u32::MAX {
-                slot[r] = found.len() as u32;
-                found.push(Vec::new());
+                slot[r] = n_found as u32;
+                if n_found == found.len() {
+                    found.push(Vec::new());
+                } else {
+                    found[n_found].clear();
+                }
+                n_found += 1;
             }
             found[slot[r] as usize].push(point);
         }
+        let found = &found[..n_found];
         let r_max = layout.radius_m.iter().cloned().fold(0.0, f64::max);
         let tolerance_m = FREE_ROTATION_LINE_TOLERANCE * r_max;
         let mut modes: Vec<Option<FreeRotation>> = Vec::with_capacity(found.len());
-        for anchors in &found {
+        for anchors in found {
             // (A component without contact points is floating, its lowest particle pinned:
             // it has no slot.)
             let p0 = anchors[0];
