@@ -421,10 +421,6 @@ mod tests {
         }
     }
 
-    /// Through a rebuild after every particle has moved, each pair that stays a candidate
-    /// keeps its own history (every old pair given a different one) and each new pair
-    /// starts from zero. Catches a merge of the two sorted lists that skips or misaligns
-    /// pairs, or carries a history to a pair that was not a candidate.
     /// `clone_from` into a list of other pairs, histories, skin, reference positions,
     /// rebuild count and id gives the source's list, field by field (`PartialEq` compares
     /// them all): catches a field the hand-written `Clone` forgets.
@@ -452,6 +448,10 @@ mod tests {
         assert_eq!(source.clone(), source);
     }
 
+    /// Through a rebuild after every particle has moved, each pair that stays a candidate
+    /// keeps its own history (every old pair given a different one) and each new pair
+    /// starts from zero. Catches a merge of the two sorted lists that skips or misaligns
+    /// pairs, or carries a history to a pair that was not a candidate.
     #[test]
     fn each_remaining_pair_keeps_its_history_through_a_rebuild() {
         let mut seed = 99u64;
