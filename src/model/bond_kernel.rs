@@ -732,8 +732,10 @@ trait Sink {
     /// Whether a failing bond breaks (the explicit step) or only is reported through
     /// [`Sink::failing`] and carries its loads (the quasi-static residual).
     const BREAKS: bool = true;
-    /// Whether bond `k` (index in the whole bond list) is intact at the start of the step.
-    fn intact(&self, k: usize) -> bool;
+    /// The intact flags at the start of the step of the bonds `first..first + len` (indices
+    /// in the whole bond list), and `first`: a slice, so that a lane group reads its flags
+    /// behind one bounds check.
+    fn flags(&self) -> (&[bool], usize);
     /// Bond `k` fails in this step (breakage is permanent; it carries nothing from now on).
     /// Only called when [`Sink::BREAKS`].
     fn fail(&mut self, k: usize);
@@ -763,8 +765,8 @@ struct Accumulate<'a> {
 
 impl Sink for Accumulate<'_> {
     #[inline(always)]
-    fn intact(&self, k: usize) -> bool {
-        self.intact[k]
+    fn flags(&self) -> (&[bool], usize) {
+        (self.intact, 0)
     }
     #[inline(always)]
     fn fail(&mut self, k: usize) {
@@ -772,11 +774,14 @@ impl Sink for Accumulate<'_> {
     }
     #[inline(always)]
     fn put(&mut self, _k: usize, i: usize, j: usize, a: [f64; 9]) {
+        // Both arrays cut to their common length: one bounds check per end covers both.
+        let n = self.force_n.len().min(self.torque_n_m.len());
+        let (force_n, torque_n_m) = (&mut self.force_n[..n], &mut self.torque_n_m[..n]);
         let fj = Vector3::new(a[0], a[1], a[2]);
-        self.force_n[i] -= fj;
-        self.force_n[j] += fj;
-        self.torque_n_m[i] += Vector3::new(a[3], a[4], a[5]);
-        self.torque_n_m[j] += Vector3::new(a[6], a[7], a[8]);
+        force_n[i] -= fj;
+        force_n[j] += fj;
+        torque_n_m[i] += Vector3::new(a[3], a[4], a[5]);
+        torque_n_m[j] += Vector3::new(a[6], a[7], a[8]);
     }
 }
 
@@ -790,8 +795,8 @@ struct Store<'a> {
 
 impl Sink for Store<'_> {
     #[inline(always)]
-    fn intact(&self, k: usize) -> bool {
-        self.intact[k - self.first]
+    fn flags(&self) -> (&[bool], usize) {
+        (self.intact, self.first)
     }
     #[inline(always)]
     fn fail(&mut self, k: usize) {
@@ -816,8 +821,8 @@ impl Sink for Trial<'_> {
     const BREAKS: bool = false;
     const KEEPS_LOADS: bool = true;
     #[inline(always)]
-    fn intact(&self, k: usize) -> bool {
-        self.intact[k]
+    fn flags(&self) -> (&[bool], usize) {
+        (self.intact, 0)
     }
     #[inline(always)]
     fn fail(&mut self, k: usize) {
@@ -847,8 +852,8 @@ struct Loads<'a, F> {
 impl<F: FnMut(usize, bond::LocalLoads)> Sink for Loads<'_, F> {
     const LOADS: bool = true;
     #[inline(always)]
-    fn intact(&self, k: usize) -> bool {
-        self.intact[k]
+    fn flags(&self) -> (&[bool], usize) {
+        (self.intact, 0)
     }
     #[inline(always)]
     fn fail(&mut self, _k: usize) {}
@@ -876,8 +881,8 @@ struct Owned<'a, 'b> {
 
 impl Sink for Owned<'_, '_> {
     #[inline(always)]
-    fn intact(&self, k: usize) -> bool {
-        self.intact[k]
+    fn flags(&self) -> (&[bool], usize) {
+        (self.intact, 0)
     }
     #[inline(always)]
     fn fail(&mut self, k: usize) {
@@ -985,10 +990,21 @@ fn run_block<const N: usize, S: Sink>(bi: usize, blk: &BondBlock, state: &State,
         if base >= n {
             return;
         }
+        // The lane group's intact flags, behind one bounds check where the group is full.
+        let (flags, first) = sink.flags();
         let mut active = [0u64; N];
-        for (k, a) in active.iter_mut().enumerate() {
-            if base + k < n && sink.intact(base + k) {
-                *a = u64::MAX;
+        if base + N <= n {
+            let group: &[bool; N] = flags[base - first..base - first + N]
+                .try_into()
+                .expect("N flags");
+            for (a, &f) in active.iter_mut().zip(group) {
+                *a = if f { u64::MAX } else { 0 };
+            }
+        } else {
+            for (k, a) in active.iter_mut().enumerate().take(n - base) {
+                if flags[base + k - first] {
+                    *a = u64::MAX;
+                }
             }
         }
         let active = MaskX(active);
