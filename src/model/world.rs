@@ -904,7 +904,10 @@ impl World {
                 };
                 let Some(c) = contact else {
                     // The history is reset when a contact ends (written only if non-zero).
-                    if *hist != Vector3::zeros() {
+                    // `*hist != 0` in one test: the components' bits or-ed without the sign
+                    // bit are zero exactly when each is +0 or -0 (NaN counts as non-zero).
+                    let bits = hist.x.to_bits() | hist.y.to_bits() | hist.z.to_bits();
+                    if bits << 1 != 0 {
                         *hist = Vector3::zeros();
                     }
                     touching[k] = false;
