@@ -12,7 +12,6 @@
 //! contracts `a * b + c`, and nothing here calls `mul_add`), so all lane widths and instruction
 //! sets give the same bits.
 
-
 use std::ops::{Add, BitAnd, BitOr, Div, Mul, Neg, Not, Sub};
 
 /// A lane of `f64` values with IEEE arithmetic per lane, comparisons to masks and selects.
@@ -318,26 +317,30 @@ mod tests {
         let s = F64x::<N>::splat(-4.25);
         for k in 0..N {
             let (x, y) = (A[k], B[k]);
-            assert_eq!((a + b).0[k].to_bits(), (x + y).to_bits(), "{N} lanes, lane {k}");
-            assert_eq!((a - b).0[k].to_bits(), (x - y).to_bits(), "{N} lanes, lane {k}");
-            assert_eq!((a * b).0[k].to_bits(), (x * y).to_bits(), "{N} lanes, lane {k}");
-            assert_eq!((a / b).0[k].to_bits(), (x / y).to_bits(), "{N} lanes, lane {k}");
-            assert_eq!((-a).0[k].to_bits(), (-x).to_bits(), "{N} lanes, lane {k}");
-            assert_eq!(a.abs().0[k].to_bits(), x.abs().to_bits(), "{N} lanes, lane {k}");
+            let at = format!("{N} lanes, lane {k}");
+            assert_eq!((a + b).0[k].to_bits(), (x + y).to_bits(), "{at}");
+            assert_eq!((a - b).0[k].to_bits(), (x - y).to_bits(), "{at}");
+            assert_eq!((a * b).0[k].to_bits(), (x * y).to_bits(), "{at}");
+            assert_eq!((a / b).0[k].to_bits(), (x / y).to_bits(), "{at}");
+            assert_eq!((-a).0[k].to_bits(), (-x).to_bits(), "{at}");
+            assert_eq!(a.abs().0[k].to_bits(), x.abs().to_bits(), "{at}");
             assert_eq!(b.abs().sqrt().0[k].to_bits(), y.abs().sqrt().to_bits());
-            assert_eq!(s.lane(k).to_bits(), (-4.25f64).to_bits(), "{N} lanes, lane {k}");
-            assert_eq!(F64x::mask_lane(m, k), x < y, "{N} lanes, lane {k}");
-            assert_eq!(F64x::mask_lane(a.gt(b), k), x > y, "{N} lanes, lane {k}");
-            assert_eq!(F64x::mask_lane(a.equal(b), k), x == y, "{N} lanes, lane {k}");
-            assert_eq!(F64x::mask_lane(!m, k), x >= y || x.is_nan(), "{N} lanes, lane {k}");
+            assert_eq!(s.lane(k).to_bits(), (-4.25f64).to_bits(), "{at}");
+            assert_eq!(F64x::mask_lane(m, k), x < y, "{at}");
+            assert_eq!(F64x::mask_lane(a.gt(b), k), x > y, "{at}");
+            assert_eq!(F64x::mask_lane(a.equal(b), k), x == y, "{at}");
+            assert_eq!(F64x::mask_lane(!m, k), x >= y || x.is_nan(), "{at}");
             assert_eq!(F64x::mask_lane(m & a.gt(s), k), x < y && x > -4.25);
-            assert_eq!(F64x::mask_lane(m | a.equal(b), k), x < y || x == y);
+            assert_eq!(
+                F64x::mask_lane(a.equal(b) | a.gt(s), k),
+                x == y || x > -4.25
+            );
             let want = if x < y { x } else { y };
-            assert_eq!(sel.0[k].to_bits(), want.to_bits(), "{N} lanes, lane {k}");
+            assert_eq!(sel.0[k].to_bits(), want.to_bits(), "{at}");
             // `any` sees a mask set in lane k alone.
             let mut only = F64x::<N>::splat(0.0);
             only.set_lane(k, 1.0);
-            assert!(F64x::any(only.gt(F64x::splat(0.0))), "{N} lanes, lane {k}");
+            assert!(F64x::any(only.gt(F64x::splat(0.0))), "{at}");
         }
         assert!(!F64x::any(F64x::<N>::splat(1.0).lt(F64x::splat(1.0))));
     }
