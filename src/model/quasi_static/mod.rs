@@ -2054,9 +2054,15 @@ fn predict(
         4 => weighted_sum::<4>(&w, increments, du),
         5 => weighted_sum::<5>(&w, increments, du),
         6 => weighted_sum::<6>(&w, increments, du),
+        // m <= PREDICTOR_POINTS (the increments kept), at most 7 (checked at compile time).
         _ => weighted_sum::<7>(&w, increments, du),
     }
 }
+
+const _: () = assert!(
+    PREDICTOR_POINTS <= 7,
+    "predict's weighted sums go up to 7 vectors"
+);
 
 /// du_i = ((0 + w_0 d_0,i) + w_1 d_1,i) + ... + w_(M-1) d_(M-1),i over the first `M`
 /// vectors d of `increments` (each at least as long as `du`): one pass over `du`, with the
@@ -2145,13 +2151,6 @@ mod tests {
         assert!(cache.correction.is_empty());
     }
 
-    /// The least-squares weights of the predictor against closed forms: the straight line
-    /// through 4 equally spaced points s = 0, -1, -2, -3 at t = 1 has the weights
-    /// w_j = 1/4 + (s_j - sbar)(t - sbar) / sum_i (s_i - sbar)^2 with sbar = -1.5 and the
-    /// sum 5: (1, 0.5, 0, -0.5); degree 0 is the mean (1/3 each); and a cubic over 6
-    /// unequally spaced points reproduces any cubic exactly (sum_j w_j p(s_j) = p(t)), which
-    /// the interpolating weights of a lower degree, or weights from mis-indexed powers, do
-    /// not.
     /// The predictor's one-pass weighted sum against a hand calculation: with weights
     /// (2, -1, 0.5) and vectors (1, 2), (4, 8), (2, -2): 2 - 4 + 1 = -1 and 4 - 8 - 1 = -5;
     /// only the first M vectors count (a sum over all kept ones would give other values),
@@ -2175,6 +2174,13 @@ mod tests {
         assert_eq!(du, [2.0, 4.0]);
     }
 
+    /// The least-squares weights of the predictor against closed forms: the straight line
+    /// through 4 equally spaced points s = 0, -1, -2, -3 at t = 1 has the weights
+    /// w_j = 1/4 + (s_j - sbar)(t - sbar) / sum_i (s_i - sbar)^2 with sbar = -1.5 and the
+    /// sum 5: (1, 0.5, 0, -0.5); degree 0 is the mean (1/3 each); and a cubic over 6
+    /// unequally spaced points reproduces any cubic exactly (sum_j w_j p(s_j) = p(t)), which
+    /// the interpolating weights of a lower degree, or weights from mis-indexed powers, do
+    /// not.
     #[test]
     fn least_squares_weights_match_closed_forms() {
         let mut w = [0.0; 8];
