@@ -4,10 +4,12 @@
 //! recompute of a bond: the kernel of
 //! [`super::bond_kernel`]).
 //!
-//! Owns: the lane arithmetic. [`F64x`] is a plain array whose operations are loops over its
-//! lanes with `#[inline(always)]`: inlined into a function compiled for AVX2 or AVX-512, LLVM
-//! turns each loop into one vector instruction per register (the kernel checks this in its
-//! docs); in a baseline x86-64 build the same loops become SSE2 pairs. Every lane performs the
+//! Owns: the lane arithmetic. [`F64x`] is a plain array whose operations, with
+//! `#[inline(always)]`, do one scalar operation per lane, written out lane by lane for 1, 4
+//! and 8 lanes (`each_lane!`; a loop for other widths): inlined into a function compiled
+//! for AVX2 or AVX-512, LLVM's SLP vectoriser turns each into one vector instruction per
+//! register (the kernel checks this in its docs); in a baseline x86-64 build they become
+//! SSE2 pairs. Every lane performs the
 //! same IEEE operations in the same order as the scalar code (no fused multiply-add: Rust never
 //! contracts `a * b + c`, and nothing here calls `mul_add`), so all lane widths and instruction
 //! sets give the same bits.
