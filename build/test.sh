@@ -53,9 +53,9 @@ cargo clippy --release --workspace --all-targets -- -D warnings
 step "cargo test --release --workspace --no-run"
 cargo test --release --workspace --no-run
 
-# The FMU, in the same release profile: agglomerate_fmu has no features, so its library is
-# the one just built (cargo only copies it out) and only the two small binaries that write
-# modelDescription.xml and the resources are compiled.
+# The FMU, in the same release profile: agglomerate_fmu has no features, so its library and
+# the two small binaries that write modelDescription.xml and the resources are the ones just
+# built (cargo only copies them out: about a second in CI).
 step "build/package.sh"
 bash build/package.sh
 
