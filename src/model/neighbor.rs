@@ -375,6 +375,11 @@ mod tests {
         (*seed >> 11) as f64 / (1u64 << 53) as f64
     }
 
+    /// A vector of three [`uniform`] draws, x first.
+    fn uniform3(seed: &mut u64) -> Vector3<f64> {
+        Vector3::new(uniform(seed), uniform(seed), uniform(seed))
+    }
+
     /// Every pair i < j closer than r_i + r_j + skin, by testing all of them.
     fn brute_force(pos: &[Vector3<f64>], radii: &[f64], skin: f64) -> Vec<(u32, u32)> {
         let mut pairs = Vec::new();
@@ -404,8 +409,7 @@ mod tests {
             let mut seed = 7u64;
             let pos: Vec<Vector3<f64>> = (0..n)
                 .map(|i| {
-                    let u =
-                        Vector3::new(uniform(&mut seed), uniform(&mut seed), uniform(&mut seed));
+                    let u = uniform3(&mut seed);
                     if scattered && i % 10 == 3 {
                         (u - Vector3::repeat(0.5)) * 40.0
                     } else {
@@ -427,11 +431,7 @@ mod tests {
     #[test]
     fn clone_from_gives_the_source_list() {
         let mut seed = 7u64;
-        let pos: Vec<Vector3<f64>> = (0..60)
-            .map(|_| {
-                Vector3::new(uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)) * 0.02
-            })
-            .collect();
+        let pos: Vec<Vector3<f64>> = (0..60).map(|_| uniform3(&mut seed) * 0.02).collect();
         let radii = vec![2e-3; pos.len()];
         let mut source = NeighborList::new(0.5e-3);
         source.update(&pos, &radii);
@@ -455,11 +455,7 @@ mod tests {
     #[test]
     fn each_remaining_pair_keeps_its_history_through_a_rebuild() {
         let mut seed = 99u64;
-        let mut pos: Vec<Vector3<f64>> = (0..300)
-            .map(|_| {
-                Vector3::new(uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)) * 0.05
-            })
-            .collect();
+        let mut pos: Vec<Vector3<f64>> = (0..300).map(|_| uniform3(&mut seed) * 0.05).collect();
         let radii = vec![2e-3; pos.len()];
         let mut nl = NeighborList::new(0.5e-3);
         nl.update(&pos, &radii);
@@ -469,7 +465,7 @@ mod tests {
             nl.history_m[k] = mark(pair);
         }
         for x in &mut pos {
-            *x += Vector3::new(uniform(&mut seed), uniform(&mut seed), uniform(&mut seed)) * 2e-3;
+            *x += uniform3(&mut seed) * 2e-3;
         }
         assert!(nl.update(&pos, &radii));
         let (mut kept, mut new) = (0, 0);
