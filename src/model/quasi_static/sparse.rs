@@ -281,9 +281,9 @@ pub const ITERATIVE_RETRY_ITERS: usize = 120;
 /// of three to five GMRES iterations and a residual evaluation).
 pub const KEPT_TANGENT_RATE: f64 = 0.05;
 /// Free particles up to which a failure of the iterative method falls back to the LU of K
-/// (module docs). The LU's numeric factorisation (`LU` table of the README, loaded
-/// machine): 2.4 s at 3,056 particles, 13.8 s and 0.9 GB at 4,501, 64 s and 4.2 GB at
-/// 11,404 (74-79 s late in the ramp).
+/// (module docs). The LU's numeric factorisation (the LU column of a table in
+/// `docs/performance.md`, loaded machine): 2.4 s at 3,056 particles, 13.8 s and 0.9 GB at
+/// 4,501, 64 s and 4.2 GB at 11,404 (74-79 s late in the ramp).
 pub const LU_FALLBACK_MAX_BLOCKS: usize = 3500;
 /// Extra GMRES iterations (module docs) that a kept LDL^T of an earlier tangent may cost
 /// before the next tangent is factorised: about the cost of one numeric factorisation in
