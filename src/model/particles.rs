@@ -781,6 +781,18 @@ mod tests {
         p
     }
 
+    /// `len` and `is_empty` of no particles and of four (the tenth mutation survey's
+    /// `is_empty` -> true and -> false: nothing else in the crate asks an empty set).
+    #[test]
+    fn len_and_is_empty_count_the_particles() {
+        let none = Particles::new(&[], &[], 1200.0);
+        assert_eq!(none.len(), 0);
+        assert!(none.is_empty());
+        let four = particles(1);
+        assert_eq!(four.len(), 4);
+        assert!(!four.is_empty());
+    }
+
     /// The fused pass is the closing half kick followed by the opening half kick and drift,
     /// bit for bit, on the serial and the parallel path; catches a fused pass with a full
     /// kick of another form (F dt/m: a different rounding) or a missing half.
