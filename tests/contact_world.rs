@@ -8,8 +8,8 @@ mod spheres;
 use agglomerate_fmu::model::{Params, PlatenPath, World};
 use nalgebra::Vector3;
 use spheres::{
-    e_star_platen, e_star_pp, g_star_platen, hertz_force, hertz_overlap, mass, rel, unbonded_world,
-    R,
+    check_head_on_impact_found_by_a_rebuild, e_star_platen, e_star_pp, g_star_platen, hertz_force,
+    hertz_overlap, mass, rel, unbonded_world, R,
 };
 
 const HOLD: PlatenPath = PlatenPath::LinearTo {
@@ -274,4 +274,34 @@ fn stacked_spheres_are_three_hertz_contacts_in_series() {
         assert!(rel(expect, u) < 1e-3, "u(F) = {expect:e} vs u = {u:e}");
         assert!(rel(o.bottom_reaction_force_n, f) < 1e-6, "platens disagree");
     }
+}
+
+/// `n` spheres at rest 50 mm apart along y, but sphere `i + 1` placed 0.5 mm beyond sphere
+/// `i` along x: [`check_head_on_impact_found_by_a_rebuild`] on them.
+fn impact_found_by_a_rebuild(n: usize, i: usize) {
+    let mut centres: Vec<Vector3<f64>> = (0..n)
+        .map(|k| Vector3::new(0.0, 50e-3 * k as f64, 0.0))
+        .collect();
+    centres[i + 1] = centres[i] + Vector3::new(2.0 * R + 0.5e-3, 0.0, 0.0);
+    check_head_on_impact_found_by_a_rebuild(&centres, i);
+}
+
+/// [`impact_found_by_a_rebuild`] with three spheres, fewer than one lane group of the
+/// particle pass (lanes of 4 or 8), so all of them take its scalar tail, the pair at 1 and
+/// 2. Catches a tail that drops its staleness flags (`moved |=` made `&=`, seen) or asks
+/// about the reference position at a wrapped index (`start + k` made `start - k`): the list
+/// is never rebuilt and the spheres pass through each other.
+#[test]
+fn an_impact_in_the_particle_pass_tail_is_found_by_a_rebuild() {
+    impact_found_by_a_rebuild(3, 1);
+}
+
+/// [`impact_found_by_a_rebuild`] with nine spheres, the pair at 5 and 6, in the first lane
+/// group of 8 (or the second of 4): the lanes' own staleness test. Catches an index
+/// `head.start + k` made `head.start - k` (a wrapped index, no reference: never stale; the
+/// large parallel world of `world_parallel.rs` misses it, there the index lands on another
+/// particle far away, which only rebuilds too often).
+#[test]
+fn an_impact_in_a_lane_group_of_the_particle_pass_is_found_by_a_rebuild() {
+    impact_found_by_a_rebuild(9, 5);
 }

@@ -8,9 +8,12 @@
 
 mod spheres;
 
-use agglomerate_fmu::model::{Params, PlatenPath, World};
+use agglomerate_fmu::model::{Params, World};
 use nalgebra::Vector3;
-use spheres::{e_star_platen, e_star_pp, hertz_force, mass, unbonded_world, R};
+use spheres::{
+    check_head_on_impact_found_by_a_rebuild, e_star_platen, e_star_pp, hertz_force, mass,
+    unbonded_world, R,
+};
 
 /// Unbonded spheres of radius R at `centres`, gravity on.
 fn unbonded(centres: &[Vector3<f64>]) -> World {
@@ -124,14 +127,12 @@ fn many_spheres_on_the_bottom_platen_each_feel_their_own_hertz_force() {
 
 /// 4096 spheres (two chunks of the particle pass, 2 x 2048, and the neighbour list's
 /// parallel rebuild): 4094 at rest 10 mm apart, and the last two, in the second chunk, set
-/// on a head-on course from 0.5 mm apart, beyond the neighbour reach 2 r + skin (skin
-/// 0.2 r = 0.4 mm): the list must be rebuilt when they have moved skin / 2 although the
-/// first chunk's particles do not move. Elastic (e = 1), platens off, no gravity: after the
-/// impact each sphere has its speed v reversed (equal masses, head on). Tolerance 1 %: at
-/// the automatic step (2.3 us, about 30 steps per contact of 74 us) velocity Verlet keeps
-/// the Hertz energy to a few 1e-4 (seen: 6e-5). Catches a drift pass that merges its
-/// chunks' staleness flags with `&&` or drops them: the list is never rebuilt, the spheres
-/// pass through each other and keep their velocities.
+/// on a head-on course from 0.5 mm apart, beyond the neighbour reach: the list must be
+/// rebuilt when they have moved skin / 2 although the first chunk's particles do not move
+/// (`spheres::check_head_on_impact_found_by_a_rebuild`, elastic, speeds reversed to 1 %).
+/// Catches a drift pass that merges its chunks' staleness flags with `&&` or drops them:
+/// the list is never rebuilt, the spheres pass through each other and keep their
+/// velocities.
 #[test]
 fn a_collision_in_the_second_chunk_rebuilds_the_neighbour_list() {
     let n = 4096;
@@ -143,27 +144,5 @@ fn a_collision_in_the_second_chunk_rebuilds_the_neighbour_list() {
     let gap = 0.5e-3;
     centres.push(Vector3::new(0.0, -2.0 * pitch, 0.0));
     centres.push(Vector3::new(2.0 * R + gap, -2.0 * pitch, 0.0));
-    let params = Params {
-        particle_restitution: 1.0,
-        ..Params::default()
-    };
-    let mut w = unbonded_world(&params, &centres);
-    w.set_platens_enabled(false);
-    let v = 0.05;
-    w.particles_mut().velocity_m_s[n - 2] = Vector3::new(v, 0.0, 0.0);
-    w.particles_mut().velocity_m_s[n - 1] = Vector3::new(-v, 0.0, 0.0);
-    w.evaluate_forces();
-    // The gap closes at 2 v in 5 ms; the contact lasts 74 us.
-    let hold = PlatenPath::LinearTo {
-        displacement_m: 0.0,
-    };
-    w.advance(5.5e-3, &hold).unwrap();
-    let p = w.particles();
-    let (a, b) = (p.velocity_m_s[n - 2], p.velocity_m_s[n - 1]);
-    println!("after: {a:?} {b:?}");
-    assert!(
-        (a.x + v).abs() < 0.01 * v && (b.x - v).abs() < 0.01 * v,
-        "{a:?} {b:?}"
-    );
-    assert!(p.position_m[n - 2].x < p.position_m[n - 1].x - 2.0 * R);
+    check_head_on_impact_found_by_a_rebuild(&centres, n - 2);
 }

@@ -13,7 +13,7 @@
 //!   particle-platen 1/G* = (2 - 0.3)/G_p + (2 - 0.3)/70e9
 #![allow(dead_code)]
 
-use agglomerate_fmu::model::{Params, World};
+use agglomerate_fmu::model::{Params, PlatenPath, World};
 use agglomerate_fmu::structure::Structure;
 use nalgebra::Vector3;
 use std::f64::consts::PI;
@@ -99,4 +99,41 @@ pub fn spheres_world(params: &Params, centres: &[Vector3<f64>], radii: &[f64]) -
         "{warnings:?}"
     );
     w
+}
+
+/// Unbonded spheres at `centres`, all at rest but spheres `i` and `i + 1`, which the caller
+/// places on the x axis of each other at a gap beyond the neighbour reach 2 r + skin (skin
+/// 0.2 r = 0.4 mm), so that their pair enters the list only through a rebuild once one of
+/// them has moved skin / 2; they approach head-on at 0.05 m/s each. Elastic (e = 1),
+/// platens off, no gravity. Checks that after 5.5 ms each has its speed reversed (equal
+/// masses, head on) to 1 % (at the automatic step, 2.3 us, about 30 steps per contact of
+/// 74 us, velocity Verlet keeps the Hertz energy to a few 1e-4; seen: 6e-5), that they have
+/// separated, and that every other sphere is still at rest. A list that is never rebuilt
+/// lets them pass through each other with their velocities kept.
+pub fn check_head_on_impact_found_by_a_rebuild(centres: &[Vector3<f64>], i: usize) {
+    let params = Params {
+        particle_restitution: 1.0,
+        ..Params::default()
+    };
+    let mut w = unbonded_world(&params, centres);
+    w.set_platens_enabled(false);
+    let v = 0.05;
+    w.particles_mut().velocity_m_s[i] = Vector3::new(v, 0.0, 0.0);
+    w.particles_mut().velocity_m_s[i + 1] = Vector3::new(-v, 0.0, 0.0);
+    w.evaluate_forces();
+    // A gap below 0.5 mm closes at 2 v within 5 ms; the contact lasts about 74 us.
+    let hold = PlatenPath::LinearTo {
+        displacement_m: 0.0,
+    };
+    w.advance(5.5e-3, &hold).unwrap();
+    let p = w.particles();
+    let (a, b) = (p.velocity_m_s[i], p.velocity_m_s[i + 1]);
+    assert!(
+        (a.x + v).abs() < 0.01 * v && (b.x - v).abs() < 0.01 * v,
+        "{a:?} {b:?}"
+    );
+    assert!(p.position_m[i].x < p.position_m[i + 1].x - 2.0 * R);
+    for k in (0..centres.len()).filter(|&k| k != i && k != i + 1) {
+        assert_eq!(p.velocity_m_s[k], Vector3::zeros(), "sphere {k}");
+    }
 }
