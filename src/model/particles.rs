@@ -872,6 +872,9 @@ mod tests {
         }
         p.angular_velocity_rad_s[4] = Vector3::new(0.0, -0.0, 0.0);
         p.torque_n_m[4] = Vector3::zeros();
+        // A spin about one axis (two components of theta zero): it turns, not at rest.
+        p.angular_velocity_rad_s[12] = Vector3::new(0.0, 2e-2, 0.0);
+        p.torque_n_m[12] = Vector3::new(0.0, 5e-8, 0.0);
         p.orientation[8] = UnitQuaternion::new_unchecked(p.orientation[8].as_ref() * (1.0 + 1e-6));
         p.refresh_motion_factors();
         for (close, open) in [(true, true), (true, false), (false, true)] {
