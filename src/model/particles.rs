@@ -861,11 +861,11 @@ mod tests {
         p.constraint.truncate(n);
         for k in 0..n {
             // Angular velocities from 1e-7 to about 1e3 rad/s, and the torques with them (a
-            // half kick adds about 10 rad/s times the same scale): |w dt| from about 2e-10
-            // to 0.4 rad after the kicks. The small angles are where a wrong term in the
+            // half kick adds about 16 rad/s times the same scale): |w dt| from about 3e-10
+            // to 9 rad after the kicks. The small angles are where a wrong term in the
             // lanes' series or quaternion product still gives a quaternion within the
             // Newton bound of unit length, so the scalar fallback does not hide it
-            // (unscaled torques added 10 rad/s to every spin: no angle below 2e-3 rad).
+            // (unscaled torques added 16 rad/s to every spin: no angle below 3e-3 rad).
             let scale = 10f64.powf((k % 11) as f64 - 7.0) * (1.0 + 0.01 * k as f64);
             p.angular_velocity_rad_s[k] *= scale;
             p.torque_n_m[k] *= scale;
